@@ -1,0 +1,53 @@
+"""The ``interact`` command: one parser, subcommands registered from ``interact.commands``.
+
+Each subcommand module exposes ``register(subparsers)`` and sets ``func`` on its parser.
+User errors (:class:`interact.errors.UserError`) become one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from interact import __version__
+from interact.errors import UserError
+
+# Subcommand modules, in the order ``interact --help`` lists them.
+COMMAND_MODULES = (
+    "interact.commands.simulate",
+    "interact.commands.bench",
+)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line (no usage dump) and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="interact", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"interact {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except UserError as exc:
+        print(f"interact: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0

@@ -1,0 +1,1 @@
+"""One module per ``interact`` subcommand; each exposes ``register(subparsers)``."""
