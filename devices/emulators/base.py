@@ -1,0 +1,317 @@
+"""Emulator plumbing: a pty with a stable symlink, a streaming thread, injectable faults.
+
+A protocol emulator subclasses :class:`PtyEmulator` and implements:
+
+``on_input(data)``
+    Bytes the driver wrote (commands); answer with :meth:`send`. Set ``self.streaming``.
+``encode(i, t)``
+    The bytes of stream frame number ``i`` at emulator time ``t`` (s), clean.
+``encode_fault(kind, i, t)``
+    The bytes for an injected fault of ``kind`` in place of / next to frame ``i``.
+
+The thread writes frames at ``rate_hz`` while ``streaming``; each frame is replaced by a
+fault with the probabilities in :class:`Faults` (seeded, so runs repeat). ``injected``
+counts what was really sent, so a test can compare it with the driver's counters.
+:meth:`hang_up` closes the pty (the driver sees the port vanish); :meth:`restart` makes a
+new pty behind the same symlink (the port "comes back"). :meth:`write_raw` lets a test
+send exact bytes (bursts, byte-at-a-time) with the stream stopped.
+"""
+
+from __future__ import annotations
+
+import collections
+import errno
+import math
+import os
+import random
+import select
+import tempfile
+import threading
+import time
+import tty
+from dataclasses import dataclass, fields
+from typing import ClassVar
+
+FAULT_KINDS = ("garbage", "bad_checksum", "truncate", "status", "nan", "range")
+
+
+@dataclass
+class Faults:
+    """Per-frame probabilities of each fault, and an optional hang-up schedule.
+
+    garbage: random bytes before the frame; bad_checksum: the frame with a wrong check;
+    truncate: the frame cut short; status: the device flags the sample invalid; nan: a
+    non-finite value (float protocols) ; range: a value beyond the sensor range.
+    hangup_after: seconds of streaming before the pty is closed; hangup_for: seconds until
+    it comes back (0 = never).
+    """
+
+    garbage: float = 0.0
+    bad_checksum: float = 0.0
+    truncate: float = 0.0
+    status: float = 0.0
+    nan: float = 0.0
+    range: float = 0.0
+    hangup_after: float = 0.0
+    hangup_for: float = 1.0
+
+    @classmethod
+    def parse(cls, text: str) -> Faults:
+        """``"garbage=0.01,bad_checksum=0.01,hangup_after=5"``; a bare name means 0.01."""
+        f = cls()
+        names = {x.name for x in fields(cls)}
+        for part in filter(None, (p.strip() for p in text.split(","))):
+            key, _, value = part.partition("=")
+            key = key.strip().replace("-", "_")
+            if key not in names:
+                raise ValueError(f"unknown fault {key!r} (known: {', '.join(sorted(names))})")
+            try:
+                v = float(value) if value else 0.01
+            except ValueError:
+                raise ValueError(f"fault {key}={value!r}: must be a number") from None
+            if not math.isfinite(v) or v < 0 or (key in FAULT_KINDS and v > 1):
+                raise ValueError(f"fault {key}={value!r}: out of range")
+            setattr(f, key, v)
+        return f
+
+    def any_frame_fault(self) -> bool:
+        return any(getattr(self, k) > 0 for k in FAULT_KINDS)
+
+
+class Emulator:
+    """Common part of pty and UDP emulators: the stream schedule and fault injection."""
+
+    name: ClassVar[str] = ""
+    SUPPORTED_FAULTS: ClassVar[tuple[str, ...]] = FAULT_KINDS
+
+    def __init__(self, *, rate_hz: float = 1000.0, faults: Faults | None = None,
+                 seed: int = 0) -> None:
+        self.rate_hz = rate_hz
+        self.faults = faults or Faults()
+        for k in FAULT_KINDS:
+            if getattr(self.faults, k) > 0 and k not in self.SUPPORTED_FAULTS:
+                raise ValueError(f"{self.name} emulator cannot inject {k!r} "
+                                 f"(supported: {', '.join(self.SUPPORTED_FAULTS)})")
+        self.rng = random.Random(seed)
+        self.streaming = False
+        self.injected: collections.Counter[str] = collections.Counter()
+        self.frame_index = 0
+        self.t0 = time.monotonic()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._stream_started: float | None = None
+
+    # --- protocol hooks ----------------------------------------------------------------
+    def encode(self, i: int, t: float) -> bytes:
+        raise NotImplementedError
+
+    def encode_fault(self, kind: str, i: int, t: float) -> bytes:
+        raise NotImplementedError
+
+    # --- fault-aware frame source -------------------------------------------------------
+    def next_chunk(self) -> bytes:
+        """The bytes for the next stream frame, with faults drawn from :class:`Faults`."""
+        i = self.frame_index
+        self.frame_index += 1
+        t = time.monotonic() - self.t0
+        f = self.faults
+        out = b""
+        if f.garbage and self.rng.random() < f.garbage:
+            out += self.garbage()
+            self.injected["garbage"] += 1
+        for kind in ("bad_checksum", "truncate", "status", "nan", "range"):
+            p = getattr(f, kind)
+            if p and self.rng.random() < p:
+                self.injected[kind] += 1
+                return out + self.encode_fault(kind, i, t)
+        self.injected["good"] += 1
+        return out + self.encode(i, t)
+
+    def garbage(self) -> bytes:
+        """1–40 random bytes (may contain sync bytes)."""
+        n = self.rng.randint(1, 40)
+        return bytes(self.rng.getrandbits(8) for _ in range(n))
+
+    @staticmethod
+    def signal(i: int, t: float) -> tuple[float, float, float, float, float, float]:
+        """A smooth wrench the emulators stream by default (N, N·m)."""
+        return (5.0 * math.sin(2 * math.pi * 0.5 * t), 2.0 * math.cos(2 * math.pi * 0.3 * t),
+                10.0 + 3.0 * math.sin(2 * math.pi * 1.1 * t), 0.1 * math.sin(t),
+                0.05 * math.cos(t), 0.02 * math.sin(2 * t))
+
+
+class PtyEmulator(Emulator):
+    """A device on the far end of a pseudo-terminal, reachable at :attr:`port` (a symlink)."""
+
+    def __init__(self, link: str | None = None, **kw) -> None:
+        super().__init__(**kw)
+        if link is None:
+            self._tmpdir = tempfile.mkdtemp(prefix="interact-emu-")
+            link = os.path.join(self._tmpdir, f"tty{self.name or 'EMU'}")
+        else:
+            self._tmpdir = None
+        self.port = link
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._lock = threading.Lock()
+        self._hung_up = threading.Event()
+
+    # --- pty management -----------------------------------------------------------------
+    def _make_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(master)
+        tty.setraw(slave)  # no echo, no line discipline: bytes pass through unchanged
+        os.set_blocking(master, False)
+        self._master, self._slave = master, slave
+        tmp = self.port + ".new"
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        os.symlink(os.ttyname(slave), tmp)
+        os.replace(tmp, self.port)
+
+    def start(self) -> PtyEmulator:
+        self._make_pty()
+        self.on_boot()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"emulator {self.name}",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._close_pty()
+        if os.path.lexists(self.port):
+            os.unlink(self.port)
+        if self._tmpdir:
+            try:
+                os.rmdir(self._tmpdir)
+            except OSError:
+                pass
+
+    def __enter__(self) -> PtyEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _close_pty(self) -> None:
+        with self._lock:
+            for fd in (self._master, self._slave):
+                if fd is not None:
+                    os.close(fd)
+            self._master = self._slave = None
+
+    def hang_up(self) -> None:
+        """Close the pty: the driver's reads fail and the path no longer opens."""
+        self._hung_up.set()
+        self._close_pty()
+        self.streaming = False
+        self.injected["hangup"] += 1
+
+    def restart(self) -> None:
+        """A fresh pty behind the same path, the device freshly powered up."""
+        with self._lock:
+            self._make_pty()
+        self.reset_state()
+        self.on_boot()
+        self._hung_up.clear()
+
+    # --- protocol hooks -----------------------------------------------------------------
+    def on_boot(self) -> None:
+        """Power-up behaviour (banner, start streaming)."""
+
+    def reset_state(self) -> None:
+        """Forget configuration on restart."""
+        self.streaming = False
+
+    def on_input(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    # --- I/O ----------------------------------------------------------------------------
+    def send(self, data: bytes) -> int:
+        """Write to the driver; bytes that do not fit in the pty buffer are lost (as on a
+        UART nobody reads). Returns bytes written."""
+        with self._lock:
+            if self._master is None:
+                return 0
+            sent = 0
+            view = memoryview(data)
+            deadline = time.monotonic() + 0.5
+            while sent < len(data):
+                try:
+                    sent += os.write(self._master, view[sent:])
+                except BlockingIOError:
+                    if time.monotonic() > deadline:
+                        break
+                    select.select([], [self._master], [], 0.01)
+                except OSError as exc:
+                    if exc.errno in (errno.EIO, errno.EBADF):
+                        break
+                    raise
+            return sent
+
+    def write_raw(self, data: bytes, chunk: int | None = None, pause: float = 0.0) -> None:
+        """Send exact bytes, optionally ``chunk`` bytes at a time with ``pause`` s between."""
+        if chunk is None:
+            self.send(data)
+            return
+        for k in range(0, len(data), chunk):
+            self.send(data[k:k + chunk])
+            if pause:
+                time.sleep(pause)
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz if self.rate_hz > 0 else 0.0
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            if self._hung_up.is_set():
+                if self._maybe_come_back():
+                    next_t = time.monotonic()
+                continue
+            master = self._master
+            timeout = max(0.0, next_t - time.monotonic()) if self.streaming else 0.02
+            try:
+                ready, _, _ = select.select([master], [], [], min(timeout, 0.02))
+            except (OSError, ValueError, TypeError):
+                continue
+            if ready:
+                try:
+                    data = os.read(master, 4096)
+                except BlockingIOError:
+                    data = b""
+                except OSError:
+                    data = b""
+                if data:
+                    self.on_input(data)
+            if self.streaming and period:
+                now = time.monotonic()
+                if self._stream_started is None:
+                    self._stream_started = now
+                if now >= next_t:
+                    n = min(int((now - next_t) / period) + 1, 1000)
+                    self.send(b"".join(self.next_chunk() for _ in range(n)))
+                    next_t += n * period
+                    if now - next_t > 0.5:  # fell far behind (suspended): do not flood
+                        next_t = now
+                hang = self.faults.hangup_after
+                if hang and now - self._stream_started >= hang:
+                    self.hang_up()
+                    self._hung_at = now
+            else:
+                next_t = time.monotonic()
+                self._stream_started = None if not self.streaming else self._stream_started
+
+    def _maybe_come_back(self) -> bool:
+        back = self.faults.hangup_for
+        hung_at = getattr(self, "_hung_at", None)
+        if back > 0 and hung_at is not None and time.monotonic() - hung_at >= back:
+            self._hung_at = None
+            self._stream_started = None
+            self.restart()
+            return True
+        self._stop.wait(0.02)
+        return False
