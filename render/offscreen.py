@@ -1,0 +1,130 @@
+"""Headless rendering: an EGL standalone context, an offscreen (multisampled) framebuffer,
+PNG frames and MP4 video through imageio-ffmpeg's bundled ffmpeg."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import moderngl
+import numpy as np
+
+from interact.errors import UserError
+from render.camera import Camera
+from render.renderer import Renderer
+from render.scene import Scene
+
+
+def create_headless_context() -> moderngl.Context:
+    """An OpenGL 3.3+ context with no window (EGL; Mesa llvmpipe when there is no GPU)."""
+    try:
+        return moderngl.create_standalone_context(require=330, backend="egl")
+    except Exception as exc:  # moderngl raises plain Exception subclasses per backend
+        raise UserError(
+            f"cannot create a headless OpenGL context through EGL ({exc}); install Mesa's EGL "
+            "(apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri)"
+        ) from None
+
+
+class Offscreen:
+    """A renderer with its own headless context and framebuffer; ``render`` returns pixels."""
+
+    def __init__(self, size: tuple[int, int] = (1280, 720), samples: int = 4,
+                 ctx: moderngl.Context | None = None) -> None:
+        self.ctx = ctx or create_headless_context()
+        self.size = (int(size[0]), int(size[1]))
+        samples = min(samples, self.ctx.max_samples) if samples > 1 else 0
+        self.samples = samples
+        self.renderer = Renderer(self.ctx, self.size)
+        self._make_targets()
+
+    def _make_targets(self) -> None:
+        ctx, size = self.ctx, self.size
+        self.color = ctx.renderbuffer(size, 4, samples=self.samples)
+        self.depth = ctx.depth_renderbuffer(size, samples=self.samples)
+        self.fbo = ctx.framebuffer(self.color, self.depth)
+        if self.samples:
+            self.resolved = ctx.framebuffer(ctx.renderbuffer(size, 4))
+        else:
+            self.resolved = self.fbo
+
+    @property
+    def gl_renderer(self) -> str:
+        return str(self.ctx.info["GL_RENDERER"])
+
+    def draw(self, scene: Scene, camera: Camera) -> None:
+        """Render without reading back (for timing); ``finish`` waits for the GPU."""
+        self.renderer.draw(scene, camera, self.fbo)
+        if self.samples:
+            self.ctx.copy_framebuffer(self.resolved, self.fbo)
+
+    def finish(self) -> None:
+        self.ctx.finish()
+
+    def render(self, scene: Scene, camera: Camera) -> np.ndarray:
+        """The frame as (H, W, 3) uint8 RGB, top row first."""
+        self.draw(scene, camera)
+        w, h = self.size
+        raw = self.resolved.read(components=3, alignment=1)
+        self.renderer.check_error()
+        return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1]
+
+    def release(self) -> None:
+        self.ctx.release()
+
+    def __enter__(self) -> Offscreen:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def save_png(path: str | Path, image: np.ndarray) -> None:
+    from PIL import Image
+
+    Image.fromarray(np.ascontiguousarray(image)).save(path)
+
+
+class VideoWriter:
+    """MP4 (H.264, yuv420p) through the ffmpeg binary that imageio-ffmpeg ships."""
+
+    def __init__(self, path: str | Path, size: tuple[int, int], fps: float,
+                 quality: int = 20) -> None:
+        import imageio_ffmpeg
+
+        w, h = size
+        if w % 2 or h % 2:
+            raise UserError(f"video size {w}x{h}: width and height must be even for H.264")
+        self.path = Path(path)
+        if not self.path.parent.is_dir():
+            raise UserError(f"{self.path}: folder {self.path.parent} does not exist")
+        self.frames = 0
+        self._gen = imageio_ffmpeg.write_frames(
+            str(self.path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+            quality=None, output_params=["-crf", str(quality), "-preset", "veryfast"],
+            macro_block_size=1, ffmpeg_log_level="error",
+        )
+        self._gen.send(None)
+
+    def write(self, frame: np.ndarray) -> None:
+        self._gen.send(np.ascontiguousarray(frame))
+        self.frames += 1
+
+    def close(self) -> None:
+        self._gen.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def probe_video(path: str | Path) -> dict:
+    """Frame count, size and fps of a video file, as ffmpeg reads it back."""
+    import imageio_ffmpeg
+
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    frames = sum(1 for _ in reader)
+    reader.close()
+    return {"frames": frames, "size": tuple(meta["size"]), "fps": meta["fps"]}
