@@ -16,6 +16,7 @@ from interact.errors import UserError
 # Subcommand modules, in the order ``interact --help`` lists them.
 COMMAND_MODULES = (
     "interact.commands.simulate",
+    "interact.commands.demo",
     "interact.commands.bench",
 )
 

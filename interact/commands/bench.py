@@ -1,7 +1,8 @@
 """``interact bench TARGET [--json]``: the project's benchmarks, one per subsystem.
 
-Each target is a function ``run(args) -> dict`` in the subsystem that owns the code being
-measured; it returns the JSON object the issue specifies and a human table is printed from it.
+Each target is a module of the subsystem that owns the code being measured, with
+``run(args) -> dict`` (the JSON object its issue specifies) and ``format_table(result) -> str``.
+Modules are imported only when their benchmark runs, so ``interact --help`` stays fast.
 """
 
 from __future__ import annotations
@@ -10,29 +11,27 @@ import argparse
 import importlib
 import json
 
-# target name -> (module, help). The module has ``add_arguments(parser)`` (optional),
-# ``run(args) -> dict`` and ``format_table(result) -> str``.
-TARGETS: dict[str, tuple[str, str]] = {
-    "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step"),
+# target name -> (module, help, extra options as (flag, add_argument kwargs)).
+TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
+    "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step", (
+        ("--seconds", {"type": float, "default": 1.0, "help": "time per measurement"}),
+    )),
 }
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="run a benchmark", description=__doc__.splitlines()[0])
     targets = p.add_subparsers(dest="target", metavar="TARGET", required=True)
-    for name, (module_name, help_text) in TARGETS.items():
-        tp = targets.add_parser(name, help=help_text)
+    for name, (module_name, help_text, options) in TARGETS.items():
+        tp = targets.add_parser(name, help=help_text, description=help_text)
         tp.add_argument("--json", action="store_true", help="print one JSON object")
-        module = importlib.import_module(module_name)
-        if hasattr(module, "add_arguments"):
-            module.add_arguments(tp)
-        tp.set_defaults(func=_run, bench_module=module)
+        for flag, kwargs in options:
+            tp.add_argument(flag, **kwargs)
+        tp.set_defaults(func=_run, bench_module=module_name)
 
 
 def _run(args: argparse.Namespace) -> int:
-    result = args.bench_module.run(args)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        print(args.bench_module.format_table(result))
+    module = importlib.import_module(args.bench_module)
+    result = module.run(args)
+    print(json.dumps(result) if args.json else module.format_table(result))
     return 0

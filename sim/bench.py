@@ -1,0 +1,58 @@
+"""``interact bench sim``: the full step (controller + physics) against bare ``mj_step``.
+
+Both run on the same compiled model with the characters standing, so the ratio is the cost
+of the paper's controller, AI and state machine per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+COUNTS = (1, 10, 100, 1000)
+
+
+def _rate(step, seconds: float) -> float:
+    for _ in range(20):
+        step()
+    n, start = 0, time.perf_counter()
+    while True:
+        for _ in range(10):
+            step()
+        n += 10
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return n / elapsed
+
+
+def run(args: argparse.Namespace) -> dict:
+    import mujoco
+
+    from sim.config import load_sim_config
+    from sim.world import World
+
+    cfg = load_sim_config()
+    results = []
+    for n in COUNTS:
+        world = World(cfg, n)
+        full = _rate(world.step, args.seconds)
+        bare_world = World(cfg, n)
+        model, data = bare_world.model, bare_world.data
+        bare = _rate(lambda m=model, d=data: mujoco.mj_step(m, d), args.seconds)
+        results.append({
+            "characters": n,
+            "steps_per_s": round(full, 1),
+            "mujoco_only_steps_per_s": round(bare, 1),
+        })
+    return {"results": results}
+
+
+def format_table(result: dict) -> str:
+    lines = [f"{'characters':>10} {'full steps/s':>13} {'mj_step/s':>11} {'ratio':>6}"
+             f" {'real time at 1 kHz':>19}"]
+    for r in result["results"]:
+        ratio = r["mujoco_only_steps_per_s"] / r["steps_per_s"]
+        lines.append(f"{r['characters']:>10} {r['steps_per_s']:>13.0f}"
+                     f" {r['mujoco_only_steps_per_s']:>11.0f} {ratio:>5.1f}x"
+                     f" {r['steps_per_s'] / 1000:>18.1f}x")
+    return "\n".join(lines)

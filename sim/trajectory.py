@@ -1,0 +1,91 @@
+"""The trajectory CSV: what ``interact simulate`` and ``interact replay`` write, and what
+``interact pose`` and ``interact render`` read. One row per character per output sample."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import TextIO
+
+import numpy as np
+
+from interact.errors import UserError
+from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
+
+COLUMNS = (
+    "t,id,x,y,z,vx,vy,vz,theta_x,theta_y,theta_z,dtheta_x,dtheta_y,dtheta_z,state,behavior,"
+    "qw,qx,qy,qz,fx,fy,fz,px,py,pz"
+).split(",")
+
+
+class TrajectoryWriter:
+    """Streams rows to a CSV file as the simulation runs (nothing is held in memory)."""
+
+    def __init__(self, out: TextIO) -> None:
+        self.out = out
+        out.write(",".join(COLUMNS) + "\n")
+
+    def write(self, s: CharacterState, force: np.ndarray, point: np.ndarray) -> None:
+        """One row per character: its state, and the external force applied to it."""
+        head = np.column_stack([s.r, s.rdot, s.theta, s.theta_dot])
+        tail = np.column_stack([s.quat, force, point])
+        states = np.asarray(STATE_NAMES)[s.state]
+        behaviors = np.asarray(BEHAVIOR_NAMES)[s.behavior]
+        t = f"{s.time:.4f}"
+        self.out.write(
+            "".join(
+                f"{t},{i},{_fmt(head[i])},{states[i]},{behaviors[i]},{_fmt(tail[i])}\n"
+                for i in range(s.n)
+            )
+        )
+
+
+def _fmt(values: np.ndarray) -> str:
+    return ",".join(f"{v:.6g}" for v in values.tolist())
+
+
+def read_trajectory(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a trajectory CSV as arrays (``state``/``behavior`` as strings)."""
+    p = Path(path)
+    try:
+        with p.open(newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None:
+                raise UserError(f"{p}: empty file, expected a trajectory CSV header")
+            missing = [c for c in COLUMNS[:16] if c not in header]
+            if missing:
+                raise UserError(
+                    f"{p}: not a trajectory CSV (missing columns {', '.join(missing)})"
+                )
+            rows = list(reader)
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read: {exc.strerror}") from None
+    cols: dict[str, list[str]] = {h: [] for h in header}
+    for lineno, row in enumerate(rows, start=2):
+        if len(row) != len(header):
+            raise UserError(f"{p}: line {lineno}: {len(row)} fields, expected {len(header)}")
+        for h, v in zip(header, row, strict=True):
+            cols[h].append(v)
+    out: dict[str, np.ndarray] = {}
+    for h, values in cols.items():
+        if h in ("state", "behavior"):
+            out[h] = np.asarray(values)
+            continue
+        try:
+            out[h] = np.asarray(values, dtype=float)
+        except ValueError:
+            bad = next(i for i, v in enumerate(values) if not _is_float(v))
+            raise UserError(
+                f"{p}: line {bad + 2}: column {h}: {values[bad]!r} is not a number"
+            ) from None
+    out["id"] = out["id"].astype(np.int64)
+    return out
+
+
+def _is_float(v: str) -> bool:
+    try:
+        float(v)
+    except ValueError:
+        return False
+    return True

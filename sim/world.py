@@ -1,0 +1,176 @@
+"""The world: MuJoCo physics for N characters plus objects, with controller, AI and impacts.
+
+One :meth:`World.step` is the paper's loop body: read each rigid body's state, let the AI and
+the controller decide, add external forces (held device forces and scheduled impacts), and
+advance MuJoCo by one step. Everything is vectorised over characters; the simulated clock is
+MuJoCo's, so identical inputs give identical trajectories.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from sim.ai import CharacterAI
+from sim.config import SimConfig
+from sim.controller import Controller, Kinematics
+from sim.impacts import Impact, impact_geometry, impact_problem
+from sim.model import build_model
+from sim.state import UPRIGHT, CharacterState, heading_angle, heading_frame, rigid_body_angles
+
+CONTACT_TOLERANCE = 0.03  # m: soles this close to the floor count as standing on it
+_CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
+
+
+class World:
+    def __init__(self, cfg: SimConfig, n_characters: int = 1) -> None:
+        if n_characters < 1:
+            raise ValueError("a world needs at least one character")
+        self.cfg = cfg
+        self.n = n_characters
+        self.model, self.layout = build_model(cfg, n_characters)
+        self.data = mujoco.MjData(self.model)
+        n = n_characters
+        # Characters are bodies 1..N and own the first N free joints: take views once.
+        d = self.data
+        self._xpos = d.xpos[1 : n + 1]
+        self._xquat = d.xquat[1 : n + 1]
+        self._xmat = d.xmat[1 : n + 1].reshape(n, 3, 3)
+        self._qvel = d.qvel[: 6 * n].reshape(n, 6)
+        self._xfrc = d.xfrc_applied[1 : n + 1]
+        self.controller = Controller(cfg, n) if cfg.controller.enabled else None
+        self.ai = CharacterAI(cfg, n)
+        # Held external forces (device input), world frame; and scheduled impacts.
+        self.held_force = np.zeros((n, 3))
+        self.held_point = np.zeros((n, 3))
+        self._impacts: list[tuple[Impact, np.ndarray, np.ndarray]] = []
+        self._impact_force: dict[int, np.ndarray] = {}
+        # What was applied in the last step, for recording: total force and its point.
+        self.applied_force = np.zeros((n, 3))
+        self.applied_point = np.zeros((n, 3))
+        self._friction_on = np.ones(n, dtype=bool)
+        mujoco.mj_forward(self.model, self.data)
+        self._kin = self._read_kinematics()
+        if self.controller is not None:
+            self._set_friction(self.controller.state != UPRIGHT)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def dt(self) -> float:
+        return float(self.model.opt.timestep)
+
+    # -- inputs -------------------------------------------------------------------------
+    def schedule_impact(self, impact: Impact) -> None:
+        """Apply ``impact`` when the simulated clock reaches ``impact.at``."""
+        problem = impact_problem(impact, self.cfg.character, self.n)
+        if problem:
+            raise ValueError(problem)
+        point, force_c = impact_geometry(self.cfg.character, impact)
+        self._impacts.append((impact, point, force_c))
+
+    def set_external_force(self, ids, force: np.ndarray, point: np.ndarray) -> None:
+        """Hold ``force`` (K, 3) at world ``point`` (K, 3) on characters ``ids`` until changed.
+        Non-finite values are refused here so that they never reach MuJoCo."""
+        force = np.asarray(force, dtype=float).reshape(-1, 3)
+        point = np.asarray(point, dtype=float).reshape(-1, 3)
+        if not (np.isfinite(force).all() and np.isfinite(point).all()):
+            raise ValueError("external force or point is not finite")
+        self.held_force[ids] = force
+        self.held_point[ids] = point
+
+    def clear_external_forces(self) -> None:
+        self.held_force[:] = 0.0
+
+    # -- stepping -----------------------------------------------------------------------
+    def step(self) -> None:
+        t = self.time
+        kin = self._kin
+        force = np.zeros((self.n, 3))
+        torque = np.zeros((self.n, 3))
+        if self.controller is not None:
+            ctrl = self.controller
+            changed = ctrl.update_states(t, kin, self.ai.behavior)
+            if changed.any():
+                self._set_friction(ctrl.state != UPRIGHT)
+            v_target, heading_goal = self.ai.update(t, kin, ctrl)
+            force, torque = ctrl.wrench(t, kin, v_target, heading_goal, self._in_contact(kin))
+        self._add_external(t, kin, force, torque)
+        self._xfrc[:, :3] = force
+        self._xfrc[:, 3:] = torque
+        mujoco.mj_step(self.model, self.data)
+        self._kin = self._read_kinematics()
+
+    def run(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / self.dt))):
+            self.step()
+
+    def _add_external(self, t: float, kin: Kinematics, force, torque) -> None:
+        ext_f = self.held_force.copy()
+        ext_p = self.held_point.copy()
+        dt = self.dt
+        for k, (imp, point_local, force_c) in enumerate(self._impacts):
+            if not imp.at - 0.5 * dt <= t < imp.at + imp.duration - 0.5 * dt:
+                continue
+            i = imp.id
+            if k not in self._impact_force:  # direction frozen in the world at the start
+                exc, ezc = kin.exc[i], kin.ezc[i]
+                self._impact_force[k] = force_c[0] * exc + force_c[2] * ezc
+            f = self._impact_force[k]
+            p = kin.r[i] + kin.rot[i] @ point_local
+            if np.linalg.norm(f) >= np.linalg.norm(ext_f[i]):
+                ext_p[i] = p
+            ext_f[i] += f
+            torque[i] += np.cross(p - kin.r[i], f)
+        held = self.held_force.any(axis=1)
+        if held.any():
+            torque[held] += np.cross(self.held_point[held] - kin.r[held], self.held_force[held])
+        force += ext_f
+        self.applied_force = ext_f
+        self.applied_point = np.where(ext_f.any(axis=1, keepdims=True), ext_p, 0.0)
+
+    def _in_contact(self, kin: Kinematics) -> np.ndarray:
+        sole_y = kin.r[:, 1] - self.cfg.character.com_height * kin.rot[:, 1, 1]
+        return sole_y < CONTACT_TOLERANCE
+
+    def _set_friction(self, on: np.ndarray) -> None:
+        """Frictionless while upright (the controller's f_F is the floor reaction), the
+        floor's friction otherwise."""
+        if (on == self._friction_on).all():
+            return
+        geoms = self.layout.char_geoms
+        self.model.geom_condim[geoms[on].ravel()] = _CONDIM_FRICTION
+        self.model.geom_condim[geoms[~on].ravel()] = _CONDIM_FRICTIONLESS
+        self._friction_on = on.copy()
+
+    def _read_kinematics(self) -> Kinematics:
+        rot = self._xmat.copy()
+        quat = self._xquat.copy()
+        omega = np.einsum("nij,nj->ni", rot, self._qvel[:, 3:])
+        theta, theta_dot = rigid_body_angles(rot, quat, omega)
+        exc, ezc = heading_frame(heading_angle(quat))
+        return Kinematics(
+            r=self._xpos.copy(), v=self._qvel[:, :3].copy(), quat=quat, rot=rot, omega=omega,
+            theta=theta, theta_dot=theta_dot, exc=exc, ezc=ezc,
+        )
+
+    # -- outputs ------------------------------------------------------------------------
+    def state(self) -> CharacterState:
+        kin = self._kin
+        n = self.n
+        ctrl_state = (
+            self.controller.state.copy() if self.controller is not None
+            else np.full(n, UPRIGHT, dtype=np.int64)
+        )
+        return CharacterState(
+            time=self.time, r=kin.r, rdot=kin.v, theta=kin.theta, theta_dot=kin.theta_dot,
+            quat=kin.quat, rot=kin.rot, omega=kin.omega, state=ctrl_state,
+            behavior=self.ai.behavior.copy(),
+        )
+
+    def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (K, 3) and orientations (K, 4) of the extra objects."""
+        ids = self.layout.object_body
+        return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
