@@ -25,6 +25,7 @@ class CharacterAI:
         self.behavior = np.full(n, WALK_AND_FALL, dtype=np.int64)
         self.goal_position = np.full((n, 3), np.nan)
         self.goal_heading = np.full(n, np.nan)
+        self._no_velocity = np.zeros((n, 3))
 
     def set_goal(
         self,
@@ -47,6 +48,10 @@ class CharacterAI:
         """Decide B for each character; return the target velocity (N, 3) and goal heading ψ."""
         a = self.cfg.ai
         state = controller.state
+        has_goal = ~np.isnan(self.goal_position[:, 0])
+        if controller.all_upright and not has_goal.any():
+            self.behavior[:] = WALK_AND_FALL
+            return self._no_velocity, self.goal_heading
         side_ok = np.abs(kin.theta[:, 0]) < a.give_up_side_tilt
         still = np.linalg.norm(kin.v, axis=1) < a.give_up_slide_speed
         slip = (controller.foot_point(kin) - controller.stand_pivot) * np.array([1.0, 0.0, 1.0])
@@ -58,7 +63,6 @@ class CharacterAI:
         b[(state == UPRIGHT) | ((state == FALLEN) & ~lain)] = WALK_AND_FALL
 
         v_target = np.zeros((self.n, 3))
-        has_goal = ~np.isnan(self.goal_position[:, 0])
         if has_goal.any():
             delta = (self.goal_position[has_goal] - kin.r[has_goal]) * np.array([1.0, 0.0, 1.0])
             dist = np.linalg.norm(delta, axis=1, keepdims=True)

@@ -89,6 +89,8 @@ class Controller:
         self.k_lateral = pendulum_lqr_gain(cfg, inertia[2])
         self.state = np.full(n, UPRIGHT, dtype=np.int64)
         self.state_since = np.zeros(n)
+        self._all_upright = True
+        self._no_change = np.zeros(n, dtype=bool)
         self.weight = cfg.character.mass * cfg.world.gravity
         # Standing-up path: start swing (axis, angle), heading twist, foot pivot.
         self.stand_axis = np.zeros((n, 3))
@@ -99,9 +101,13 @@ class Controller:
         self.foot_force = np.zeros((n, 3))
         self.cop_torque = np.zeros((n, 2))
 
+    @property
+    def all_upright(self) -> bool:
+        return self._all_upright
+
     def tilt(self, kin: Kinematics) -> np.ndarray:
         """Total tilt angle of e_yr from the vertical."""
-        return np.arccos(np.clip(kin.rot[:, 1, 1], -1.0, 1.0))
+        return np.arccos(np.minimum(np.maximum(kin.rot[:, 1, 1], -1.0), 1.0))
 
     def foot_point(self, kin: Kinematics) -> np.ndarray:
         """The virtual foot point: the soles, along −e_yr from the centre of mass."""
@@ -114,6 +120,8 @@ class Controller:
         """Advance the state machine; returns the mask of characters whose state changed."""
         k = self.cfg.controller
         tilt = self.tilt(kin)
+        if self._all_upright and not (tilt > k.fall_tilt).any():
+            return self._no_change
         speed = np.linalg.norm(kin.v, axis=1)
         rate = np.linalg.norm(kin.omega, axis=1)
         at_rest = (speed < k.rest_speed) & (rate < k.rest_rate)
@@ -135,6 +143,7 @@ class Controller:
                 self._plan_standing(starting, kin)
             self.state = new
             self.state_since = np.where(changed, t, self.state_since)
+            self._all_upright = bool((new == UPRIGHT).all())
         return changed
 
     def _plan_standing(self, mask: np.ndarray, kin: Kinematics) -> None:
@@ -177,40 +186,51 @@ class Controller:
         return force, torque
 
     def _balance(self, kin, v_target, heading_goal, in_contact, mask, force, torque) -> None:
+        """The upright law, written out per component: it runs for every character at 1 kHz
+        and numpy's per-call overhead, not arithmetic, is its cost."""
         cfg, k = self.cfg, self.cfg.controller
-        m = mask
-        exc, ezc = kin.exc[m], kin.ezc[m]
-        v, vt = kin.v[m], v_target[m]
+        m = slice(None) if mask.all() else mask
+        c, s = kin.exc[m, 0], kin.ezc[m, 0]  # e_xc = (c, 0, -s), e_zc = (s, 0, c)
+        dvx = kin.v[m, 0] - v_target[m, 0]
+        dvz = kin.v[m, 2] - v_target[m, 2]
         f_n = np.where(in_contact[m], self.weight, 0.0)
         # Sagittal plane: lean forward θz, velocity along e_zc, CoP torque about e_xc.
-        x_sag = np.stack(
-            [_dot(v - vt, ezc), kin.theta[m, 2], kin.theta_dot[m, 2]], axis=1
-        )
-        x_lat = np.stack(
-            [_dot(v - vt, exc), kin.theta[m, 0], kin.theta_dot[m, 0]], axis=1
-        )
-        u_sag = -x_sag @ self.k_sagittal.T
-        u_lat = -x_lat @ self.k_lateral.T
-        tau_sag = np.clip(u_sag[:, 1], -k.cop_front * f_n, k.cop_back * f_n)
-        tau_lat = np.clip(u_lat[:, 1], -k.cop_side * f_n, k.cop_side * f_n)
-        f_h = u_lat[:, :1] * exc + u_sag[:, :1] * ezc
+        # Lateral plane: lean left θx, velocity along e_xc, CoP torque about −e_zc.
+        ks, kl = self.k_sagittal, self.k_lateral
+        v_sag, th_sag, dth_sag = dvx * s + dvz * c, kin.theta[m, 2], kin.theta_dot[m, 2]
+        v_lat, th_lat, dth_lat = dvx * c - dvz * s, kin.theta[m, 0], kin.theta_dot[m, 0]
+        f_sag = -(ks[0, 0] * v_sag + ks[0, 1] * th_sag + ks[0, 2] * dth_sag)
+        f_lat = -(kl[0, 0] * v_lat + kl[0, 1] * th_lat + kl[0, 2] * dth_lat)
+        tau_sag = -(ks[1, 0] * v_sag + ks[1, 1] * th_sag + ks[1, 2] * dth_sag)
+        tau_lat = -(kl[1, 0] * v_lat + kl[1, 1] * th_lat + kl[1, 2] * dth_lat)
+        tau_sag = np.minimum(np.maximum(tau_sag, -k.cop_front * f_n), k.cop_back * f_n)
+        tau_lat = np.minimum(np.maximum(tau_lat, -k.cop_side * f_n), k.cop_side * f_n)
+        fx = f_lat * c + f_sag * s
+        fz = f_sag * c - f_lat * s
+        mag = np.hypot(fx, fz)
         f_max = np.minimum(cfg.floor.friction * f_n, k.max_leg_force)
-        f_h = _clamp_norm(f_h, f_max)
-        mag = np.linalg.norm(f_h, axis=1)
-        f_h[mag < k.min_leg_force] = 0.0
+        scale = np.minimum(1.0, f_max / np.maximum(mag, 1e-12))
+        if k.min_leg_force > 0.0:
+            scale[mag < k.min_leg_force] = 0.0
+        fx *= scale
+        fz *= scale
         # Heading: damp the yaw rate; spring toward the AI's goal heading where it set one.
-        psi = -kin.theta[m, 1]
-        err = np.nan_to_num(wrap_angle(heading_goal[m] - psi))
-        tau_y = k.yaw_kp * err - k.yaw_kd * kin.omega[m, 1]
-        tau_y_max = cfg.floor.friction * f_n * k.yaw_torque_arm
-        tau_y = np.clip(tau_y, -tau_y_max, tau_y_max)
-        arm = -cfg.character.com_height * kin.rot[m, :, 1]
-        force[m] = f_h
-        torque[m] = (
-            np.cross(arm, f_h) + tau_sag[:, None] * exc - tau_lat[:, None] * ezc
-            + tau_y[:, None] * E_Y
-        )
-        self.foot_force[m] = f_h
+        tau_y = -k.yaw_kd * kin.omega[m, 1]
+        goal = heading_goal[m]
+        if not np.isnan(goal).all():
+            tau_y += k.yaw_kp * np.nan_to_num(wrap_angle(goal + kin.theta[m, 1]))
+        tau_y_max = cfg.floor.friction * k.yaw_torque_arm * f_n
+        tau_y = np.minimum(np.maximum(tau_y, -tau_y_max), tau_y_max)
+        # Friction force at the foot point, arm = −l e_yr from the centre of mass.
+        rod = cfg.character.com_height
+        ax, ay, az = -rod * kin.rot[m, 0, 1], -rod * kin.rot[m, 1, 1], -rod * kin.rot[m, 2, 1]
+        force[m, 0] = fx
+        force[m, 2] = fz
+        torque[m, 0] = ay * fz + tau_sag * c - tau_lat * s
+        torque[m, 1] = az * fx - ax * fz + tau_y
+        torque[m, 2] = -ay * fx - tau_sag * s - tau_lat * c
+        self.foot_force[m, 0] = fx
+        self.foot_force[m, 2] = fz
         self.cop_torque[m, 0] = tau_sag
         self.cop_torque[m, 1] = tau_lat
 
@@ -245,10 +265,6 @@ class Controller:
             + k.stand_position_kp * (p_target - kin.r[mask])
             - k.stand_position_kd * kin.v[mask]
         )
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ij,ij->i", a, b)
 
 
 def _clamp_norm(v: np.ndarray, limit: np.ndarray | float) -> np.ndarray:

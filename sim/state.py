@@ -57,33 +57,37 @@ def heading_angle(quat: np.ndarray) -> np.ndarray:
 def heading_frame(psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(e_xc, e_zc), each (N, 3), for heading angles ψ."""
     s, c = np.sin(psi), np.cos(psi)
-    z = np.zeros_like(psi)
-    return np.stack([c, z, -s], axis=1), np.stack([s, z, c], axis=1)
+    exc = np.zeros((len(psi), 3))
+    ezc = np.zeros((len(psi), 3))
+    exc[:, 0], exc[:, 2] = c, -s
+    ezc[:, 0], ezc[:, 2] = s, c
+    return exc, ezc
 
 
 def rigid_body_angles(
     rot: np.ndarray, quat: np.ndarray, omega: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """θ (N, 3) and θ̇ (N, 3) from orientation (matrix and quaternion) and world ω."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """θ (N, 3), θ̇ (N, 3) and the heading frame (e_xc, e_zc) from orientation (matrix and
+    quaternion) and world ω. Written out per component: this runs every control step."""
     psi = heading_angle(quat)
     exc, ezc = heading_frame(psi)
-    eyr = rot[:, :, 1]
-    sx = np.clip(np.einsum("ij,ij->i", eyr, exc), -1.0, 1.0)
-    sz = np.clip(np.einsum("ij,ij->i", eyr, ezc), -1.0, 1.0)
+    c, s = exc[:, 0], ezc[:, 0]
+    ex, ey, ez = rot[:, 0, 1], rot[:, 1, 1], rot[:, 2, 1]  # e_yr
+    wx, wy, wz = omega[:, 0], omega[:, 1], omega[:, 2]
+    sx = np.minimum(np.maximum(ex * c - ez * s, -1.0), 1.0)  # e_yr · e_xc
+    sz = np.minimum(np.maximum(ex * s + ez * c, -1.0), 1.0)  # e_yr · e_zc
     theta = np.empty((len(rot), 3))
     theta[:, 0] = np.arcsin(sx)
     theta[:, 1] = -wrap_angle(psi)
     theta[:, 2] = np.arcsin(sz)
-    # d/dt e_yr = ω × e_yr; d/dt e_zc = ψ̇ e_xc; d/dt e_xc = −ψ̇ e_zc.
-    deyr = np.cross(omega, eyr)
-    psi_dot = omega[:, 1]
-    dsx = np.einsum("ij,ij->i", deyr, exc) - psi_dot * sz
-    dsz = np.einsum("ij,ij->i", deyr, ezc) + psi_dot * sx
+    # d/dt e_yr = ω × e_yr; d/dt e_zc = ψ̇ e_xc; d/dt e_xc = −ψ̇ e_zc; ψ̇ taken as ω_y.
+    dex = wy * ez - wz * ey
+    dez = wx * ey - wy * ex
     theta_dot = np.empty_like(theta)
-    theta_dot[:, 0] = dsx / np.maximum(np.sqrt(1.0 - sx * sx), 1e-6)
-    theta_dot[:, 1] = -psi_dot
-    theta_dot[:, 2] = dsz / np.maximum(np.sqrt(1.0 - sz * sz), 1e-6)
-    return theta, theta_dot
+    theta_dot[:, 0] = (dex * c - dez * s - wy * sz) / np.maximum(np.sqrt(1.0 - sx * sx), 1e-6)
+    theta_dot[:, 1] = -wy
+    theta_dot[:, 2] = (dex * s + dez * c + wy * sx) / np.maximum(np.sqrt(1.0 - sz * sz), 1e-6)
+    return theta, theta_dot, exc, ezc
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

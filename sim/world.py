@@ -16,7 +16,7 @@ from sim.config import SimConfig
 from sim.controller import Controller, Kinematics
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import build_model
-from sim.state import UPRIGHT, CharacterState, heading_angle, heading_frame, rigid_body_angles
+from sim.state import UPRIGHT, CharacterState, rigid_body_angles
 
 CONTACT_TOLERANCE = 0.03  # m: soles this close to the floor count as standing on it
 _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
@@ -43,8 +43,7 @@ class World:
         # Held external forces (device input), world frame; and scheduled impacts.
         self.held_force = np.zeros((n, 3))
         self.held_point = np.zeros((n, 3))
-        self._impacts: list[tuple[Impact, np.ndarray, np.ndarray]] = []
-        self._impact_force: dict[int, np.ndarray] = {}
+        self._impacts = _ImpactTable()
         # What was applied in the last step, for recording: total force and its point.
         self.applied_force = np.zeros((n, 3))
         self.applied_point = np.zeros((n, 3))
@@ -69,7 +68,7 @@ class World:
         if problem:
             raise ValueError(problem)
         point, force_c = impact_geometry(self.cfg.character, impact)
-        self._impacts.append((impact, point, force_c))
+        self._impacts.add(impact, point, force_c)
 
     def set_external_force(self, ids, force: np.ndarray, point: np.ndarray) -> None:
         """Hold ``force`` (K, 3) at world ``point`` (K, 3) on characters ``ids`` until changed.
@@ -108,28 +107,33 @@ class World:
             self.step()
 
     def _add_external(self, t: float, kin: Kinematics, force, torque) -> None:
-        ext_f = self.held_force.copy()
-        ext_p = self.held_point.copy()
-        dt = self.dt
-        for k, (imp, point_local, force_c) in enumerate(self._impacts):
-            if not imp.at - 0.5 * dt <= t < imp.at + imp.duration - 0.5 * dt:
-                continue
-            i = imp.id
-            if k not in self._impact_force:  # direction frozen in the world at the start
-                exc, ezc = kin.exc[i], kin.ezc[i]
-                self._impact_force[k] = force_c[0] * exc + force_c[2] * ezc
-            f = self._impact_force[k]
-            p = kin.r[i] + kin.rot[i] @ point_local
-            if np.linalg.norm(f) >= np.linalg.norm(ext_f[i]):
-                ext_p[i] = p
-            ext_f[i] += f
-            torque[i] += np.cross(p - kin.r[i], f)
+        """Add held device forces and active impacts to the wrench; record what acted."""
         held = self.held_force.any(axis=1)
-        if held.any():
-            torque[held] += np.cross(self.held_point[held] - kin.r[held], self.held_force[held])
+        imp = self._impacts
+        active = imp.active(t, self.dt)
+        if not held.any() and active is None:
+            if self.applied_force.any():
+                self.applied_force = np.zeros((self.n, 3))
+                self.applied_point = np.zeros((self.n, 3))
+            return
+        ext_f = self.held_force.copy()
+        ext_p = np.where(held[:, None], self.held_point, 0.0)
+        torque[held] += np.cross(self.held_point[held] - kin.r[held], self.held_force[held])
+        if active is not None:
+            ids = imp.ids[active]
+            fresh = active[np.isnan(imp.force_world[active, 0])]
+            if len(fresh):  # the direction is frozen in the world when the impact starts
+                fc = imp.force_c[fresh]
+                fid = imp.ids[fresh]
+                imp.force_world[fresh] = fc[:, :1] * kin.exc[fid] + fc[:, 2:] * kin.ezc[fid]
+            f = imp.force_world[active]
+            p = kin.r[ids] + np.einsum("kij,kj->ki", kin.rot[ids], imp.point_local[active])
+            np.add.at(ext_f, ids, f)
+            np.add.at(torque, ids, np.cross(p - kin.r[ids], f))
+            ext_p[ids] = p
         force += ext_f
         self.applied_force = ext_f
-        self.applied_point = np.where(ext_f.any(axis=1, keepdims=True), ext_p, 0.0)
+        self.applied_point = ext_p
 
     def _in_contact(self, kin: Kinematics) -> np.ndarray:
         sole_y = kin.r[:, 1] - self.cfg.character.com_height * kin.rot[:, 1, 1]
@@ -149,8 +153,7 @@ class World:
         rot = self._xmat.copy()
         quat = self._xquat.copy()
         omega = np.einsum("nij,nj->ni", rot, self._qvel[:, 3:])
-        theta, theta_dot = rigid_body_angles(rot, quat, omega)
-        exc, ezc = heading_frame(heading_angle(quat))
+        theta, theta_dot, exc, ezc = rigid_body_angles(rot, quat, omega)
         return Kinematics(
             r=self._xpos.copy(), v=self._qvel[:, :3].copy(), quat=quat, rot=rot, omega=omega,
             theta=theta, theta_dot=theta_dot, exc=exc, ezc=ezc,
@@ -174,3 +177,34 @@ class World:
         """Positions (K, 3) and orientations (K, 4) of the extra objects."""
         ids = self.layout.object_body
         return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
+
+
+class _ImpactTable:
+    """Scheduled impacts as arrays, so that finding the active ones is one vector test."""
+
+    def __init__(self) -> None:
+        self.start = np.zeros(0)
+        self.end = np.zeros(0)
+        self.ids = np.zeros(0, dtype=np.int64)
+        self.point_local = np.zeros((0, 3))  # S_r
+        self.force_c = np.zeros((0, 3))  # S_c at the start
+        self.force_world = np.zeros((0, 3))  # NaN until the impact starts
+        self._last_end = -np.inf
+
+    def add(self, impact: Impact, point_local: np.ndarray, force_c: np.ndarray) -> None:
+        self.start = np.append(self.start, impact.at)
+        self.end = np.append(self.end, impact.at + impact.duration)
+        self.ids = np.append(self.ids, impact.id)
+        self.point_local = np.vstack([self.point_local, point_local])
+        self.force_c = np.vstack([self.force_c, force_c])
+        self.force_world = np.vstack([self.force_world, np.full(3, np.nan)])
+        self._last_end = float(self.end.max())
+
+    def active(self, t: float, dt: float) -> np.ndarray | None:
+        """Indices of the impacts acting during the step that starts at ``t``, or None.
+        A step acts over [t, t + dt); an impact covers the steps whose midpoint it covers."""
+        if t >= self._last_end:
+            return None
+        mid = t + 0.5 * dt
+        idx = np.flatnonzero((self.start <= mid) & (mid < self.end))
+        return idx if len(idx) else None

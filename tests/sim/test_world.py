@@ -141,7 +141,7 @@ def test_theta_follows_section_4_1():
     rot = np.empty(9)
     mujoco.mju_quat2Mat(rot, q)
     rot = rot.reshape(1, 3, 3)
-    theta, _ = rigid_body_angles(rot, q[None], np.zeros((1, 3)))
+    theta, *_ = rigid_body_angles(rot, q[None], np.zeros((1, 3)))
     e_yr = rot[0, :, 1]
     e_zc = np.array([np.sin(psi), 0.0, np.cos(psi)])
     e_xc = np.cross([0.0, 1.0, 0.0], e_zc)
