@@ -64,6 +64,7 @@ def build_atlas(size: int = 15) -> FontAtlas:
     ascent, descent = font.getmetrics() if hasattr(font, "getmetrics") else (size, size // 4)
     chars = [chr(c) for c in range(FIRST, LAST + 1)]
     advance = np.array([font.getlength(c) for c in chars], np.float32)
+    advance[0] = max(advance[0], 0.33 * size)  # the built-in font's space is too tight for a HUD
     cell_w = int(np.ceil(max(font.getbbox(c)[2] for c in chars))) + 2
     line_h = ascent + descent + 2
     cols = 16

@@ -1,0 +1,141 @@
+"""What the renderer is given each frame (a :class:`Snapshot` of the session's state) and how
+it becomes a :class:`render.scene.Scene`.
+
+A snapshot holds only arrays and names, no simulation objects, so it can come from a
+trajectory file, from a live session in another process (through a queue or shared memory) or
+from a test. The renderer never steps anything: it draws the latest snapshot it was given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from render import scene as S
+from render.character import CharacterModel
+from sim import rotations as rot
+from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
+
+# Force arrows: length per newton, with a floor so that a light touch still shows.
+ARROW_M_PER_N = 1.0 / 1000.0
+ARROW_MIN_LENGTH = 0.12
+ARROW_MAX_LENGTH = 2.0
+ARROW_RADIUS = 0.016
+ARROW_COLOR = (0.95, 0.18, 0.10)
+POKE_COLOR = (1.0, 0.78, 0.10)
+FORCE_EPS = 1e-6  # N: below this a force counts as absent
+
+
+@dataclass
+class Snapshot:
+    """The state of every character at one time, world frame, SI units.
+
+    ``joint_quats`` (N, J, 4) are the local joint rotations of the keyframe pose (rest pose
+    when None). ``force``/``point`` (N, 3) are the total external force on each character and
+    where it acts. ``objects`` are the extra rigid bodies as boxes (K, 3) positions,
+    (K, 4) quaternions, (K, 3) half extents; ``proxy`` a haptic proxy position (3,) or None.
+    ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
+    ``status`` lines go to the HUD as they are (loop rate, devices).
+    """
+
+    t: float
+    r: np.ndarray
+    quat: np.ndarray
+    ids: np.ndarray | None = None
+    joint_quats: np.ndarray | None = None
+    state: list[str] | None = None
+    behavior: list[str] | None = None
+    force: np.ndarray | None = None
+    point: np.ndarray | None = None
+    objects: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    proxy: np.ndarray | None = None
+    poke: tuple[np.ndarray, np.ndarray] | None = None
+    status: list[str] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.r)
+
+    def char_ids(self) -> np.ndarray:
+        return np.arange(self.n) if self.ids is None else np.asarray(self.ids)
+
+    def acting(self) -> np.ndarray:
+        """(N,) bool: characters with an external force on them now."""
+        if self.force is None:
+            return np.zeros(self.n, bool)
+        return np.linalg.norm(self.force, axis=1) > FORCE_EPS
+
+
+def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLOR
+                 ) -> np.ndarray:
+    """Arrows ending at the application points, pointing along the forces, length growing
+    linearly with magnitude (``ARROW_M_PER_N``) between the min and max lengths."""
+    f = np.asarray(force, float).reshape(-1, 3)
+    mag = np.linalg.norm(f, axis=1)
+    length = np.clip(mag * ARROW_M_PER_N, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
+    v = f / np.maximum(mag, 1e-12)[:, None] * length[:, None]
+    return S.arrows(point, v, ARROW_RADIUS, color)
+
+
+class SceneBuilder:
+    """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
+
+    def __init__(self, skeleton: Skeleton | None = None,
+                 pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> None:
+        self.skeleton = skeleton or load_skeleton()
+        self.model = CharacterModel(self.skeleton)
+        self.pose_fn = pose_fn
+
+    def joints(self, snap: Snapshot) -> np.ndarray | None:
+        """Joint transforms in S_r (N, J, 4, 4) of the snapshot's pose; None = rest pose."""
+        q = snap.joint_quats
+        if q is None and self.pose_fn is not None:
+            q = self.pose_fn(snap)
+        return None if q is None else forward_kinematics(self.skeleton, q)
+
+    def build(self, snap: Snapshot, hud: list[tuple[str, str]] | None = None) -> S.Scene:
+        scene = S.Scene()
+        if snap.n:
+            rows, owners = self.model.instances(snap.r, snap.quat, self.joints(snap),
+                                                snap.char_ids())
+            scene.add_capsules(rows, owners)
+        on = snap.acting()
+        if on.any():
+            scene.add_arrows(force_arrows(snap.point[on], snap.force[on]))
+            scene.add_capsules(S.spheres(snap.point[on], 0.02, ARROW_COLOR))
+        if snap.poke is not None:
+            p, f = snap.poke
+            scene.add_arrows(force_arrows(p, f, POKE_COLOR))
+            scene.add_capsules(S.spheres(p, 0.022, POKE_COLOR))
+        if snap.objects is not None and len(snap.objects[0]):
+            pos, quat, half = snap.objects
+            scene.add_boxes(S.boxes(pos, rot.to_matrix(np.asarray(quat, float)), half,
+                                    (0.62, 0.52, 0.38)))
+        if snap.proxy is not None:
+            scene.add_capsules(S.spheres(np.asarray(snap.proxy), 0.03, (0.35, 0.85, 0.95)))
+        scene.hud = hud if hud is not None else hud_blocks(snap)
+        return scene
+
+
+def hud_blocks(snap: Snapshot, extra: list[str] | None = None) -> list[tuple[str, str]]:
+    """The HUD: time, controller state and behaviour B (each character when few, counts per
+    state when many), the force acting, and the snapshot's status lines."""
+    lines = [f"t = {snap.t:7.2f} s"]
+    if snap.state is not None and snap.n:
+        if snap.n <= 4:
+            ids = snap.char_ids()
+            for k in range(snap.n):
+                b = f"  B: {snap.behavior[k]}" if snap.behavior is not None else ""
+                lines.append(f"#{ids[k]} {snap.state[k]}{b}")
+        else:
+            names, counts = np.unique(np.asarray(snap.state), return_counts=True)
+            lines.append(f"{snap.n} characters: " + ", ".join(
+                f"{c} {n}" for n, c in zip(names, counts, strict=True)))
+    on = snap.acting()
+    if on.any():
+        mags = np.linalg.norm(snap.force[on], axis=1)
+        lines.append(f"force {mags.max():.0f} N" + (f" on {on.sum()}" if on.sum() > 1 else ""))
+    lines += snap.status + (extra or [])
+    return [("top-left", "\n".join(lines))]

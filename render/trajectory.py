@@ -1,0 +1,242 @@
+"""Rendering a recorded trajectory: PNG frames, an MP4, or a contact sheet of key frames.
+
+The trajectory CSV (sim/trajectory.py, columns in SIM_API.md) is regrouped into (T, N, ...)
+arrays; a frame at any time interpolates between the two samples around it (positions
+linearly, orientations by normalised lerp) and shows the force of the sample at or before it,
+so an arrow is drawn exactly while the file says a force acts.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from interact.errors import UserError
+from render.camera import Camera
+from render.snapshot import SceneBuilder, Snapshot
+
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
+BODY_HEIGHT = 1.5  # m, for framing the camera around characters
+
+
+@dataclass
+class Trajectory:
+    """Samples of N characters at T times: ``r`` (T,N,3), ``quat`` (T,N,4), ``force`` and
+    ``point`` (T,N,3), ``state``/``behavior`` (T,N) names."""
+
+    t: np.ndarray
+    ids: np.ndarray
+    r: np.ndarray
+    quat: np.ndarray
+    force: np.ndarray
+    point: np.ndarray
+    state: np.ndarray
+    behavior: np.ndarray
+    source: str = ""
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    @classmethod
+    def from_columns(cls, cols: dict[str, np.ndarray], source: str = "") -> Trajectory:
+        """From the column arrays of :func:`sim.trajectory.read_trajectory`."""
+        t_all, ids_all = cols["t"], cols["id"]
+        if len(t_all) == 0:
+            raise UserError(f"{source}: the trajectory has no rows")
+        ids = np.unique(ids_all)
+        times, t_index = np.unique(t_all, return_inverse=True)
+        n, tn = len(ids), len(times)
+        if len(t_all) != n * tn:
+            raise UserError(f"{source}: {len(t_all)} rows are not one per character ({n}) "
+                            f"per time ({tn}); every sample time must list every id")
+        slot = t_index * n + np.searchsorted(ids, ids_all)
+        if len(np.unique(slot)) != len(slot):
+            raise UserError(f"{source}: a character appears twice at the same time")
+
+        def grid(names: list[str], default: float = 0.0) -> np.ndarray:
+            out = np.full((tn * n, len(names)), default)
+            for k, name in enumerate(names):
+                if name in cols:
+                    out[slot, k] = cols[name]
+            return out.reshape(tn, n, len(names))
+
+        def names(col: str, fallback: str) -> np.ndarray:
+            out = np.full(tn * n, fallback, dtype=object)
+            if col in cols:
+                out[slot] = cols[col]
+            return out.reshape(tn, n)
+
+        quat = grid(["qw", "qx", "qy", "qz"])
+        if not all(c in cols for c in ("qw", "qx", "qy", "qz")):
+            raise UserError(f"{source}: the trajectory has no orientation columns qw,qx,qy,qz")
+        quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+        return cls(times, ids, grid(["x", "y", "z"]), quat, grid(["fx", "fy", "fz"]),
+                   grid(["px", "py", "pz"]), names("state", "upright"),
+                   names("behavior", ""), source)
+
+    def snapshot(self, t: float) -> Snapshot:
+        """The characters at time ``t`` (clamped to the file's span)."""
+        t = min(max(t, float(self.t[0])), float(self.t[-1]))
+        i = int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 1))
+        j = min(i + 1, len(self.t) - 1)
+        span = self.t[j] - self.t[i]
+        a = 0.0 if span <= 0 else (t - self.t[i]) / span
+        r = (1 - a) * self.r[i] + a * self.r[j]
+        qj = self.quat[j] * np.sign(np.sum(self.quat[i] * self.quat[j], axis=1,
+                                           keepdims=True) + 1e-300)
+        q = (1 - a) * self.quat[i] + a * qj
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        return Snapshot(t=t, r=r, quat=q, ids=self.ids, state=list(self.state[i]),
+                        behavior=list(self.behavior[i]), force=self.force[i],
+                        point=self.point[i])
+
+    def frame_times(self, fps: float, speed: float = 1.0) -> np.ndarray:
+        """Frame times at ``fps`` of output video (``speed`` < 1: slow motion); the first
+        frame is the first sample, the last is within one frame of the end."""
+        count = int(math.floor(self.duration / speed * fps + 1e-9)) + 1
+        return self.t[0] + np.arange(count) * (speed / fps)
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    """A trajectory CSV of ``interact simulate`` / ``interact replay``."""
+    from sim.trajectory import read_trajectory
+
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"{p}: no such file")
+    if p.suffix.lower() == ".mcap":
+        raise UserError(f"{p}: MCAP recordings are not readable here yet; export the state "
+                        "with `interact replay FILE --out TRAJ.csv` and render that")
+    return Trajectory.from_columns(read_trajectory(p), str(p))
+
+
+def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarray:
+    """Camera targets (F, 3) for frames at ``times``. With ``follow``, one character is
+    followed (its centre smoothed over ~0.4 s so the view glides) and several are framed
+    together, still; with ``auto_distance`` the distance is set so that the whole clip stays
+    in view."""
+    pts = traj.r.reshape(-1, 3)
+    lo, hi = pts.min(0), pts.max(0)
+    single = traj.r.shape[1] == 1 and camera.follow
+    if camera.auto_distance:
+        spread = 0.0 if single else float(np.linalg.norm((hi - lo)[[0, 2]])) / 2
+        radius = max(spread + 0.6, BODY_HEIGHT / 2 + 0.4)
+        camera.distance = 1.15 * radius / math.sin(camera.fov_y / 2)
+    if not camera.follow:
+        return np.tile(np.asarray(camera.target, float), (len(times), 1))
+    if not single:
+        center = (lo + hi) / 2
+        center[1] = BODY_HEIGHT * 0.5
+        return np.tile(center, (len(times), 1))
+    dt = 1 / 30  # smooth on a regular grid, then read it at the frame times
+    grid = np.arange(traj.t[0], traj.t[-1] + dt, dt)
+    com = np.array([traj.snapshot(t).r[0] for t in grid])
+    sigma = 0.4 / dt
+    k = np.arange(-int(3 * sigma), int(3 * sigma) + 1)
+    w = np.exp(-0.5 * (k / sigma) ** 2)
+    padded = np.pad(com, ((len(k) // 2, len(k) // 2), (0, 0)), mode="edge")
+    smooth = np.stack([np.convolve(padded[:, a], w / w.sum(), mode="valid") for a in range(3)],
+                      axis=1)
+    out = np.stack([np.interp(times, grid, smooth[:, a]) for a in range(3)], axis=1)
+    out[:, 1] = BODY_HEIGHT * 0.5
+    return out
+
+
+def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Camera,
+                speed: float = 1.0, pose_fn: Callable[[Snapshot], np.ndarray | None] | None
+                = None, samples: int = 4, times: np.ndarray | None = None
+                ) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
+    """Yield (time, snapshot, RGB image) for each frame, in time order (a stateful pose
+    source, like a cross-fading animator, sees the frames in order)."""
+    from render.offscreen import Offscreen
+
+    times = traj.frame_times(fps, speed) if times is None else np.asarray(times, float)
+    targets = aim_camera(camera, traj, times)
+    builder = SceneBuilder(pose_fn=pose_fn)
+    with Offscreen(size, samples=samples) as off:
+        for t, target in zip(times, targets, strict=True):
+            camera.target = target
+            snap = traj.snapshot(float(t))
+            yield float(t), snap, off.render(builder.build(snap), camera)
+
+
+def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] = (1280, 720),
+                      fps: float = 60.0, camera: Camera | None = None, speed: float = 1.0,
+                      pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
+                      progress: Callable[[int, int], None] | None = None) -> int:
+    """Write the trajectory as a video (``out`` ending .mp4/.mkv/.mov/.avi) or as numbered
+    PNGs in the folder ``out``. Returns the number of frames written."""
+    from render.offscreen import VideoWriter, save_png
+
+    out = Path(out)
+    camera = camera or Camera()
+    times = traj.frame_times(fps, speed)
+    is_video = out.suffix.lower() in VIDEO_SUFFIXES
+    if is_video:
+        writer = VideoWriter(out, size, fps)
+    else:
+        if out.exists() and not out.is_dir():
+            raise UserError(f"{out}: exists and is not a folder (give DIR/ or VIDEO.mp4)")
+        out.mkdir(parents=True, exist_ok=True)
+    n = 0
+    try:
+        for _t, _snap, image in iter_frames(traj, size, fps, camera, speed, pose_fn,
+                                            times=times):
+            if is_video:
+                writer.write(image)
+            else:
+                save_png(out / f"frame_{n:05d}.png", image)
+            n += 1
+            if progress is not None:
+                progress(n, len(times))
+    finally:
+        if is_video:
+            writer.close()
+    return n
+
+
+def key_times(traj: Trajectory, count: int = 6) -> np.ndarray:
+    """Moments worth a still: the start, the middle of each push, each change of controller
+    state, the end; thinned or padded with evenly spaced times to ``count``."""
+    t = traj.t
+    events = [t[0], t[-1]]
+    acting = np.concatenate([[False], np.linalg.norm(traj.force, axis=-1).max(axis=1) > 0,
+                             [False]])
+    onsets = np.flatnonzero(acting[1:] & ~acting[:-1])
+    ends = np.flatnonzero(~acting[1:] & acting[:-1]) - 1
+    events += list((t[onsets] + t[ends]) / 2)  # mid-push: the arrow is on screen
+    changed = np.flatnonzero((traj.state[1:] != traj.state[:-1]).any(axis=1)) + 1
+    events += list(t[changed])
+    ev = np.unique(np.clip(events, t[0], t[-1]))
+    if len(ev) > count:
+        keep = np.unique(np.round(np.linspace(0, len(ev) - 1, count)).astype(int))
+        ev = ev[keep]
+    while len(ev) < count:
+        gaps = np.diff(ev)
+        k = int(np.argmax(gaps))
+        ev = np.insert(ev, k + 1, ev[k] + gaps[k] / 2)
+    return ev
+
+
+def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = None,
+                  tile: tuple[int, int] = (480, 360), cols: int = 3,
+                  camera: Camera | None = None,
+                  pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> Path:
+    """One PNG with a grid of stills at ``times`` (default :func:`key_times`), each with its
+    HUD (time, states, force)."""
+    from PIL import Image
+
+    times = key_times(traj) if times is None else np.asarray(times, float)
+    rows = math.ceil(len(times) / cols)
+    sheet = Image.new("RGB", (cols * tile[0], rows * tile[1]), (20, 22, 26))
+    frames = iter_frames(traj, tile, 30.0, camera or Camera(), pose_fn=pose_fn, times=times)
+    for k, (_t, _snap, image) in enumerate(frames):
+        sheet.paste(Image.fromarray(image), ((k % cols) * tile[0], (k // cols) * tile[1]))
+    out = Path(out)
+    sheet.save(out)
+    return out
