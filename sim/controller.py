@@ -237,7 +237,7 @@ class Controller:
     def _brake(self, kin, mask, force, torque) -> None:
         """PD braking while falling and lying: damp the slide and the spin, and once down,
         pull the tilt toward lying flat (π/2) so a fall ends face up or face down instead of
-        rolling over the head."""
+        rolling over the head or resting on a side."""
         k = self.cfg.controller
         vh = kin.v[mask] * np.array([1.0, 0.0, 1.0])
         force[mask] = _clamp_norm(-k.brake_kd * vh, k.max_leg_force)
@@ -247,8 +247,13 @@ class Controller:
         axis = np.cross(E_Y, eyr)
         axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
         lie = np.where(down, k.lying_kp * (0.5 * np.pi - tilt), 0.0)[:, None] * axis
+        # And roll about the body's long axis onto the nearer of face up and face down, as
+        # the convex sides of §6.1 intend: a body lying on its side would never stand up.
+        ezr = kin.rot[mask, :, 2]
+        face = np.where(ezr[:, 1] >= 0.0, 1.0, -1.0)[:, None] * E_Y
+        roll = np.where(down, k.lying_kp, 0.0)[:, None] * np.cross(ezr, face)
         kd = np.where(down, k.lying_kd, k.brake_rot_kd)[:, None]
-        torque[mask] = lie - kd * kin.omega[mask]
+        torque[mask] = lie + roll - kd * kin.omega[mask]
 
     def _stand(self, t, kin, mask, force, torque) -> None:
         k, ch = self.cfg.controller, self.cfg.character
