@@ -131,6 +131,7 @@ class Counters:
     frames: good frames decoded; checksum_errors: whole frames whose check failed;
     resyncs: runs of bytes skipped to find the next frame (garbage, truncation);
     invalid: decoded samples flagged invalid (status, NaN, out of range);
+    lost: frames the device numbered but that never arrived (sequence gaps);
     dropped: samples lost because the queue was full; reconnects: successful reopens.
     """
 
@@ -138,6 +139,7 @@ class Counters:
     checksum_errors: int = 0
     resyncs: int = 0
     invalid: int = 0
+    lost: int = 0
     dropped: int = 0
     reconnects: int = 0
     disconnects: int = 0

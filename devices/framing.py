@@ -10,7 +10,9 @@ bytes, check; on failure drop one byte and search again" yields, at numpy speed.
 Counting (``counters.checksum_errors`` / ``counters.resyncs``): the bytes skipped between two
 good frames form one run. A run whose length is a whole number k of frame lengths and with
 the header byte at every frame boundary is k frames that failed the check; any other run is
-one resync (garbage, a truncated frame, noise).
+one resync (garbage, a truncated frame, noise). Bytes before the first good frame (after
+creation or :meth:`reset`, e.g. the tail of a handshake reply) are skipped without counting:
+a stream joined mid-frame is not an error.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ class FrameDecoder:
         self._tail = b""
         self._gap_len = 0
         self._gap_whole = True  # so far every frame-length boundary of the gap had a header
+        self._synced = False
         self._offsets = np.arange(length)
 
     def reset(self) -> None:
@@ -43,6 +46,7 @@ class FrameDecoder:
         self._tail = b""
         self._gap_len = 0
         self._gap_whole = True
+        self._synced = False
 
     def feed(self, data: bytes) -> np.ndarray:
         """Append ``data``; return the complete good frames as an (N, length) uint8 array."""
@@ -75,11 +79,13 @@ class FrameDecoder:
             ends = good + L
             prev_ends = np.concatenate(([0], ends[:-1]))
             gaps = good - prev_ends
-            for k in np.flatnonzero(gaps):
-                self._extend_gap(arr, int(prev_ends[k]), int(good[k]))
-                self._close_gap()
             if gaps[0] == 0 and self._gap_len:
                 self._close_gap()  # a gap carried over from the previous read ends here
+            for k in np.flatnonzero(gaps):
+                self._extend_gap(arr, int(prev_ends[k]), int(good[k]))
+                self._synced = self._synced or k > 0  # a good frame precedes this run
+                self._close_gap()
+            self._synced = True
             pos = int(ends[-1])
         # keep the bytes that could still start a frame (from the first header byte that
         # has no complete frame behind it yet); everything before it is skipped
@@ -119,11 +125,13 @@ class FrameDecoder:
         self._gap_len += b - a
 
     def _close_gap(self) -> None:
+        """End the current skipped run: a good frame follows it."""
         g = self._gap_len
-        if g:
+        if g and self._synced:
             if self._gap_whole and g % self.length == 0:
                 self.counters.checksum_errors += g // self.length
             else:
                 self.counters.resyncs += 1
         self._gap_len = 0
         self._gap_whole = True
+        self._synced = True

@@ -25,6 +25,7 @@ import math
 import os
 import random
 import select
+import socket
 import tempfile
 import threading
 import time
@@ -100,6 +101,7 @@ class Emulator:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._stream_started: float | None = None
+        self._clean_next = False
 
     # --- protocol hooks ----------------------------------------------------------------
     def encode(self, i: int, t: float) -> bytes:
@@ -110,27 +112,40 @@ class Emulator:
 
     # --- fault-aware frame source -------------------------------------------------------
     def next_chunk(self) -> bytes:
-        """The bytes for the next stream frame, with faults drawn from :class:`Faults`."""
+        """The bytes for the next stream frame, with faults drawn from :class:`Faults`.
+
+        A fault is always followed by a clean frame, so every injected fault is one separate
+        event on the wire and ``injected`` can be compared with the driver's counters.
+        """
         i = self.frame_index
         self.frame_index += 1
         t = time.monotonic() - self.t0
         f = self.faults
-        out = b""
-        if f.garbage and self.rng.random() < f.garbage:
-            out += self.garbage()
-            self.injected["garbage"] += 1
-        for kind in ("bad_checksum", "truncate", "status", "nan", "range"):
-            p = getattr(f, kind)
-            if p and self.rng.random() < p:
-                self.injected[kind] += 1
-                return out + self.encode_fault(kind, i, t)
+        if not self._clean_next:
+            if f.garbage and self.rng.random() < f.garbage:
+                self.injected["garbage"] += 1
+                self.injected["good"] += 1
+                self._clean_next = True
+                return self.garbage() + self.encode(i, t)
+            for kind in ("bad_checksum", "truncate", "status", "nan", "range"):
+                p = getattr(f, kind)
+                if p and self.rng.random() < p:
+                    self.injected[kind] += 1
+                    self._clean_next = True
+                    return self.encode_fault(kind, i, t)
+        self._clean_next = False
         self.injected["good"] += 1
-        return out + self.encode(i, t)
+        return self.encode(i, t)
+
+    FRAME_LEN: ClassVar[int] = 0  # binary protocols: garbage never a whole number of frames
 
     def garbage(self) -> bytes:
-        """1–40 random bytes (may contain sync bytes)."""
-        n = self.rng.randint(1, 40)
-        return bytes(self.rng.getrandbits(8) for _ in range(n))
+        """1–40 random bytes (may contain sync bytes), never a whole number of frame lengths
+        (that would be indistinguishable from corrupted frames)."""
+        while True:
+            n = self.rng.randint(1, 40)
+            if not self.FRAME_LEN or n % self.FRAME_LEN:
+                return bytes(self.rng.getrandbits(8) for _ in range(n))
 
     @staticmethod
     def signal(i: int, t: float) -> tuple[float, float, float, float, float, float]:
@@ -265,9 +280,9 @@ class PtyEmulator(Emulator):
                 time.sleep(pause)
 
     def _run(self) -> None:
-        period = 1.0 / self.rate_hz if self.rate_hz > 0 else 0.0
         next_t = time.monotonic()
         while not self._stop.is_set():
+            period = 1.0 / self.rate_hz if self.rate_hz > 0 else 0.0
             if self._hung_up.is_set():
                 if self._maybe_come_back():
                     next_t = time.monotonic()
@@ -315,3 +330,137 @@ class PtyEmulator(Emulator):
             return True
         self._stop.wait(0.02)
         return False
+
+
+class UdpEmulator(Emulator):
+    """A device answering on a loopback UDP port; :attr:`port` is ``127.0.0.1:N``.
+
+    Subclasses implement ``on_datagram(data, addr)``, ``encode`` / ``encode_fault`` and set
+    ``self.streaming`` and ``self.client`` (where stream datagrams go). Each chunk from
+    :meth:`next_chunk` is sent as its own datagram; a garbage fault is a separate datagram.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, **kw) -> None:
+        super().__init__(**kw)
+        self.host = host
+        self._port = port
+        self.sock: socket.socket | None = None
+        self.client: tuple[str, int] | None = None
+        self.remaining = 0  # records left to send (0 = endless)
+
+    @property
+    def port(self) -> str:
+        return f"{self.host}:{self._port}"
+
+    def _bind(self) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((self.host, self._port))
+        self._port = s.getsockname()[1]
+        s.setblocking(False)
+        self.sock = s
+
+    def start(self) -> UdpEmulator:
+        self._bind()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"emulator {self.name}",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def __enter__(self) -> UdpEmulator:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def hang_up(self) -> None:
+        """Stop answering: the socket closes (the driver sees no data, or ICMP refusals)."""
+        sock, self.sock = self.sock, None
+        self.streaming = False
+        self.client = None
+        if sock is not None:
+            sock.close()
+        self.injected["hangup"] += 1
+
+    def restart(self) -> None:
+        """Back on the same port, freshly booted (not streaming until asked)."""
+        self.streaming = False
+        self._bind()
+
+    def on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
+        raise NotImplementedError
+
+    def send_chunk(self, data: bytes) -> None:
+        if self.sock is not None and self.client is not None:
+            try:
+                self.sock.sendto(data, self.client)
+            except OSError:
+                pass
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        hung_at: float | None = None
+        started: float | None = None
+        while not self._stop.is_set():
+            sock = self.sock
+            if sock is None:
+                if hung_at is None:
+                    hung_at = time.monotonic()
+                back = self.faults.hangup_for
+                if back > 0 and time.monotonic() - hung_at >= back:
+                    hung_at = started = None
+                    self.restart()
+                self._stop.wait(0.02)
+                continue
+            period = 1.0 / self.rate_hz if self.rate_hz > 0 else 0.0
+            timeout = max(0.0, next_t - time.monotonic()) if self.streaming else 0.02
+            try:
+                ready, _, _ = select.select([sock], [], [], min(timeout, 0.02))
+            except (OSError, ValueError):
+                continue
+            if ready:
+                try:
+                    data, addr = sock.recvfrom(65536)
+                    self.on_datagram(data, addr)
+                except OSError:
+                    pass
+            now = time.monotonic()
+            if not (self.streaming and period):
+                next_t, started = now, None
+                continue
+            started = started or now
+            if now >= next_t:
+                n = min(int((now - next_t) / period) + 1, 1000)
+                for _ in range(n):
+                    chunk = self.next_chunk()
+                    if self._garbage_prefix is not None:
+                        self.send_chunk(self._garbage_prefix)
+                        self._garbage_prefix = None
+                    self.send_chunk(chunk)
+                    if self.remaining:
+                        self.remaining -= 1
+                        if not self.remaining:
+                            self.streaming = False
+                            break
+                next_t += n * period
+                if now - next_t > 0.5:
+                    next_t = now
+            if self.faults.hangup_after and now - started >= self.faults.hangup_after:
+                self.hang_up()
+
+    _garbage_prefix: bytes | None = None
+
+    def garbage(self) -> bytes:
+        """Garbage goes out as its own datagram before the next good one."""
+        self._garbage_prefix = super().garbage()
+        return b""

@@ -1,0 +1,1 @@
+"""One module per device protocol; each registers its scheme in ``devices.registry.BUILTIN``."""
