@@ -269,6 +269,7 @@ class Device:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._is_open = False
+        self.opened_ns = 0  # clock time when open() began: t = 0 for printed samples
 
     # ----------------------------------------------------------------- driver hooks
     def _connect(self) -> None:
@@ -296,6 +297,7 @@ class Device:
         if self._is_open:
             return self
         self._stop.clear()
+        self.opened_ns = self.clock.now_ns()
         self._connect()
         self.connected = True
         self._is_open = True

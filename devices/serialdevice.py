@@ -45,6 +45,7 @@ class SerialDevice(Device):
         except BaseException:
             self.transport.close()
             raise
+        self.decoder = self._new_decoder()
         self.info.port = self.target
 
     def _read(self) -> list[Sample]:
@@ -59,6 +60,9 @@ class SerialDevice(Device):
         self.transport.close()
 
     def _handshake(self, transport: SerialTransport) -> None:
+        raise NotImplementedError
+
+    def _new_decoder(self) -> Any:
         raise NotImplementedError
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:

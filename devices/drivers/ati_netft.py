@@ -62,6 +62,8 @@ class ATINetFTDevice(Device):
         self.sock: socket.socket | None = None
         self._last_seq: int | None = None
         self._last_rx = 0.0
+        self._synced = False
+        self._pending: list[bytes] = []
 
     def _connect(self) -> None:
         self._disconnect()

@@ -81,15 +81,17 @@ class ATISerialDevice(SerialDevice):
         for cmd in (b"CD A", b"CD R") + ((b"SB",) if self.options["bias"] else ()):
             self._command(transport, cmd)
         transport.write(b"QS\r")
-        self.lines = LineSplitter(self.counters)
         self.info.model = "ATI F/T controller (ASCII)"
 
+    def _new_decoder(self) -> LineSplitter:
+        return LineSplitter(self.counters)
+
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
-        lines = self.lines.feed(data)
+        lines = self.decoder.feed(data)
         if not lines:
             return []
         rec, idx = parse_records(lines)
-        self.lines.count_bad(len(lines) - len(idx), first_ok=int(idx[0]) if len(idx) else None)
+        self.decoder.count_bad(len(lines) - len(idx), first_ok=int(idx[0]) if len(idx) else None)
         if not rec.shape[0]:
             return []
         self.counters.frames += rec.shape[0]

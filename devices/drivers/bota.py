@@ -81,9 +81,11 @@ class BotaDevice(SerialDevice):
                     f"{self.url}: no answer {answer.decode()!r} to {what} within "
                     f"{o['timeout']:g} s (got {tail!r}); is this a Bota serial sensor "
                     f"at {o['baud']} baud?")
-        self.decoder = FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
         self.info.model = "Bota serial F/T"
         self.info.rate_hz = 1.0 / (o["sinc"] * SINC_PERIOD_S)
+
+    def _new_decoder(self) -> FrameDecoder:
+        return FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

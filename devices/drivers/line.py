@@ -96,7 +96,6 @@ class LineDevice(SerialDevice):
             if not got.endswith(want):
                 raise HandshakeError(f"{self.url}: did not see {o['expect']!r} within "
                                      f"{o['timeout']:g} s (got {got[-40:]!r})")
-        self.lines = LineSplitter(self.counters)
         self.info.model = "line-per-sample board"
 
     def _fields(self, lines: list[bytes]) -> tuple[list[list[bytes]], list[int]]:
@@ -117,8 +116,11 @@ class LineDevice(SerialDevice):
                     idx.append(i)
         return out, idx
 
+    def _new_decoder(self) -> LineSplitter:
+        return LineSplitter(self.counters)
+
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
-        lines = self.lines.feed(data)
+        lines = self.decoder.feed(data)
         if not lines:
             return []
         fields, idx = self._fields(lines)
@@ -139,7 +141,7 @@ class LineDevice(SerialDevice):
         elif fields:
             ok[:] = True
         good = np.flatnonzero(ok)
-        self.lines.count_bad(len(lines) - good.size,
+        self.decoder.count_bad(len(lines) - good.size,
                              first_ok=idx[int(good[0])] if good.size else None)
         if not good.size:
             return []

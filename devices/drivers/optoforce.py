@@ -87,11 +87,13 @@ class OptoForceDevice(SerialDevice):
             raise HandshakeError(
                 f"{self.url}: no acknowledgement ({ACK.hex(' ')}) of the configuration within "
                 f"{o['timeout']:g} s; is this an OptoForce DAQ at {o['baud']} baud?")
-        self.decoder = FrameDecoder(HEADERS[self.axes], FRAME_LENS[self.axes], check_frames,
-                                    self.counters)
         self._last_counter = None
         self.info.model = f"OptoForce {self.axes}-axis"
         self.info.rate_hz = float(o["rate"])
+
+    def _new_decoder(self) -> FrameDecoder:
+        return FrameDecoder(HEADERS[self.axes], FRAME_LENS[self.axes], check_frames,
+                            self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

@@ -90,9 +90,11 @@ class RobotiqFT300Device(SerialDevice):
         echo = self._request(transport, req, 8, "start stream (function 16, register 410)")
         if echo[:6] != req[:6]:
             raise HandshakeError(f"{self.url}: unexpected answer {echo.hex(' ')} to start stream")
-        self.decoder = FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
         self.info.model = "Robotiq FT 300"
         self.info.rate_hz = 100.0
+
+    def _new_decoder(self) -> FrameDecoder:
+        return FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

@@ -13,3 +13,13 @@ EMULATORS: dict[str, str] = {
     "ati-netft": "devices.emulators.ati_netft:NetFTEmulator",
     "line": "devices.emulators.line:LineEmulator",
 }
+
+
+def emulator_class(scheme: str) -> type:
+    """The emulator class for a driver scheme; ValueError names the known ones."""
+    import importlib
+
+    if scheme not in EMULATORS:
+        raise ValueError(f"no emulator for {scheme!r} (known: {', '.join(EMULATORS)})")
+    module, _, attr = EMULATORS[scheme].partition(":")
+    return getattr(importlib.import_module(module), attr)

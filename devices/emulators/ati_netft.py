@@ -23,6 +23,9 @@ class NetFTEmulator(UdpEmulator):
         self.rdt_sequence = 0
         self.requests: list[int] = []
 
+    def driver_query(self) -> str:
+        return f"counts_per_force={self.cpf:g}&counts_per_torque={self.cpt:g}"
+
     def on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         if len(data) != 8:
             return

@@ -20,6 +20,9 @@ class ATISerialEmulator(PtyEmulator):
         self.bias = [0] * 6
         self.commands: list[str] = []
 
+    def driver_query(self) -> str:
+        return f"counts_per_force={self.cpf:g}&counts_per_torque={self.cpt:g}"
+
     def on_boot(self) -> None:
         self.send(b"\r\nATI F/T controller (emulated)\r\n>")
 

@@ -104,6 +104,14 @@ class Emulator:
         self._clean_next = False
 
     # --- protocol hooks ----------------------------------------------------------------
+    def driver_query(self) -> str:
+        """The URL query the driver needs to read this emulator as configured ('' = none)."""
+        return ""
+
+    def driver_url(self) -> str:
+        q = self.driver_query()
+        return f"{self.name}://{self.port}" + (f"?{q}" if q else "")
+
     def encode(self, i: int, t: float) -> bytes:
         raise NotImplementedError
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import urllib.parse
 
 from devices.emulators.base import PtyEmulator
 
@@ -27,6 +28,13 @@ class LineEmulator(PtyEmulator):
         super().__init__(link, **kw)
         self.format = format
         self.cpn = counts_per_n
+
+    def driver_query(self) -> str:
+        q = "&".join(f"{k}={urllib.parse.quote(v, safe='')}" for k, v in
+                     (p.split("=", 1) for p in URL_OPTIONS[self.format].split("&")))
+        if self.format == "hx711":
+            q += f"&scale={1 / self.cpn:g}"
+        return q
 
     def on_boot(self) -> None:
         self.streaming = True  # these boards print from power-up

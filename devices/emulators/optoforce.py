@@ -33,6 +33,10 @@ class OptoForceEmulator(PtyEmulator):
         self._buf = b""
         self.zero = [0] * 6
 
+    def driver_query(self) -> str:
+        return (f"axes={self.axes}&counts_per_n={self.counts_per_n:g}"
+                f"&counts_per_nm={self.counts_per_nm:g}")
+
     def on_boot(self) -> None:
         self.streaming = self.stream_at_boot
 
