@@ -16,6 +16,10 @@ TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
     "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step", (
         ("--seconds", {"type": float, "default": 1.0, "help": "time per measurement"}),
     )),
+    "devices": ("devices.bench", "frames decoded per second per device protocol", (
+        ("--frames", {"type": int, "default": 50_000, "help": "frames per protocol"}),
+        ("--chunk", {"type": int, "default": 4096, "help": "bytes per read"}),
+    )),
 }
 
 
