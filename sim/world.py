@@ -43,6 +43,7 @@ class World:
         # Held external forces (device input), world frame; and scheduled impacts.
         self.held_force = np.zeros((n, 3))
         self.held_point = np.zeros((n, 3))
+        self.held_torque = np.zeros((n, 3))  # pure couple (world frame), on top of the force
         self._impacts = _ImpactTable()
         # What was applied in the last step, for recording: total force and its point.
         self.applied_force = np.zeros((n, 3))
@@ -80,8 +81,17 @@ class World:
         self.held_force[ids] = force
         self.held_point[ids] = point
 
+    def set_external_torque(self, ids, torque: np.ndarray) -> None:
+        """Hold a pure torque (K, 3) (world frame, N m) on characters ``ids`` until changed:
+        the part of a combined wrench that no single force at a point can carry."""
+        torque = np.asarray(torque, dtype=float).reshape(-1, 3)
+        if not np.isfinite(torque).all():
+            raise ValueError("external torque is not finite")
+        self.held_torque[ids] = torque
+
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0
+        self.held_torque[:] = 0.0
 
     # -- stepping -----------------------------------------------------------------------
     def step(self) -> None:
@@ -108,6 +118,8 @@ class World:
 
     def _add_external(self, t: float, kin: Kinematics, force, torque) -> None:
         """Add held device forces and active impacts to the wrench; record what acted."""
+        if self.held_torque.any():
+            torque += self.held_torque
         held = self.held_force.any(axis=1)
         imp = self._impacts
         active = imp.active(t, self.dt)
