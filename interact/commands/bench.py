@@ -16,6 +16,16 @@ TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
     "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step", (
         ("--seconds", {"type": float, "default": 1.0, "help": "time per measurement"}),
     )),
+    "pose": ("sim.keyframes_bench", "keyframe poses per second for 1, 100, 1000 characters", (
+        ("--seconds", {"type": float, "default": 0.5, "help": "time per measurement"}),
+        ("--set", {"metavar": "FILE", "help": "keyframe set TOML (default: the paper set)"}),
+    )),
+    "render": ("render.bench", "frames per second for 1, 100, 1000 characters at 1280x720", (
+        ("--seconds", {"type": float, "default": 2.0, "help": "time per character count"}),
+        ("--size", {"default": "1280x720", "metavar": "WxH"}),
+        ("--samples", {"type": int, "default": 0, "help": "MSAA samples (live view: 0)"}),
+        ("--counts", {"default": "1,100,1000", "metavar": "N,N,..."}),
+    )),
     "devices": ("devices.bench", "frames decoded per second per device protocol", (
         ("--frames", {"type": int, "default": 50_000, "help": "frames per protocol"}),
         ("--chunk", {"type": int, "default": 4096, "help": "bytes per read"}),
