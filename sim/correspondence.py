@@ -1,0 +1,176 @@
+"""From the rigid-body state to a pose: the correspondence function (paper §5.2) and B cross-fades.
+
+:class:`Correspondence` maps R = {r, θ, ṙ, θ̇} of N characters into Q: Θ = θ (identity), and the
+walk/sidestep phases from the distance travelled along the heading frame's axes,
+
+    D_front = ∫ e_zc · ṙ_xz dt,   D_side = ∫ e_xc · ṙ_xz dt        (eqs. 6, 7)
+    (D_x, D_z) = (p(D_side / stride_side), p(D_front / stride_front)),   p(x) = x - ⌊x⌋   (8, 9)
+
+integrated over time with the trapezoidal rule (state per character). The stride lengths (metres
+per cycle) are the set's ``[correspondence]``: they match the cycle to the ground it covers, so
+feet do not slide. Dimensions a set adds beyond the paper's are held at their defaults unless
+the caller (the AI) sets them with :meth:`Correspondence.set`.
+
+:class:`Animator` adds the behaviour dimension: the values of B are adjacent (§5.2), so when the
+AI changes B the pose cross-fades from the old behaviour's subspace to the new one over the
+set's ``blend_time`` instead of snapping, and a change in the middle of a fade continues from
+where the fade is (the weights move at a bounded rate, so the pose is continuous in time).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from interact.errors import UserError
+from sim import rotations as rot
+from sim.interpolation import PoseSpace
+from sim.keyframes import KeyframeSet
+
+
+def heading_axes(theta_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(e_xc, e_zc), each (N, 3), from θy (SIM_API.md: e_zc = (sin(-θy), 0, cos(-θy)))."""
+    s, c = np.sin(-theta_y), np.cos(-theta_y)
+    z = np.zeros_like(theta_y)
+    return np.stack([c, z, -s], axis=1), np.stack([s, z, c], axis=1)
+
+
+class Correspondence:
+    """Stateful map R -> Q for N characters; ``update`` once per sample, in time order."""
+
+    def __init__(self, kset: KeyframeSet, n: int) -> None:
+        self.kset = kset
+        self.n = n
+        self.d_front = np.zeros(n)
+        self.d_side = np.zeros(n)
+        self._rate: np.ndarray | None = None  # (N, 2) last integrands (front, side)
+        self._values = np.broadcast_to(kset.hub, (n, len(kset.dims))).copy()
+        names = [d.name for d in kset.dims]
+        self._slot = {k: names.index(k) for k in ("theta_x", "theta_z", "d_x", "d_z")
+                      if k in names}
+
+    def set(self, name: str, values: np.ndarray | float) -> None:
+        """Drive a dimension the physics does not (an emotion's strength, §7)."""
+        d = self.kset.dim(name)
+        self._values[:, d] = self.kset.dims[d].wrap(values)
+
+    def update(self, dt: float, rdot: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Integrate eqs. 6-7 over the last ``dt`` seconds and return q (N, D).
+
+        ``rdot`` (N, 3) world velocity and ``theta`` (N, 3) = (θx, θy, θz) at the new sample.
+        The first call only records the sample (the integrals start at zero).
+        """
+        exc, ezc = heading_axes(theta[:, 1])
+        rate = np.column_stack([np.einsum("ij,ij->i", ezc, rdot),
+                                np.einsum("ij,ij->i", exc, rdot)])
+        if self._rate is not None:
+            step = 0.5 * (self._rate + rate) * dt
+            self.d_front += step[:, 0]
+            self.d_side += step[:, 1]
+        self._rate = rate
+        return self.coords(theta)
+
+    def coords(self, theta: np.ndarray) -> np.ndarray:
+        q = self._values.copy()
+        dims, slot = self.kset.dims, self._slot
+        for name, value in (
+            ("theta_x", theta[:, 0]),
+            ("theta_z", theta[:, 2]),
+            ("d_x", _p(self.d_side / self.kset.stride_side)),
+            ("d_z", _p(self.d_front / self.kset.stride_front)),
+        ):
+            if name in slot:
+                q[:, slot[name]] = dims[slot[name]].wrap(value)
+        return q
+
+
+def _p(x: np.ndarray) -> np.ndarray:
+    """Equation 8."""
+    return x - np.floor(x)
+
+
+def behavior_indices(kset: KeyframeSet, names: Sequence[str]) -> np.ndarray:
+    """Indices into the set's behaviours for behaviour names; an unknown one is a UserError."""
+    table = {b: i for i, b in enumerate(kset.behaviors)}
+    out = np.empty(len(names), dtype=int)
+    for i, name in enumerate(names):
+        if name not in table:
+            raise UserError(f"{kset.path}: the set has no behaviour {name!r} "
+                            f"(it has {', '.join(kset.behaviors)})")
+        out[i] = table[name]
+    return out
+
+
+class Animator:
+    """Poses of N characters over time: correspondence, interpolation and B cross-fades."""
+
+    def __init__(self, space: PoseSpace, n: int, blend_time: float | None = None) -> None:
+        self.space = space
+        self.kset = space.kset
+        self.n = n
+        self.correspondence = Correspondence(self.kset, n)
+        self.blend_time = self.kset.blend_time if blend_time is None else blend_time
+        self.weights: np.ndarray | None = None  # (N, nB) cross-fade weights, each in [0, 1]
+
+    def update(self, dt: float, rdot: np.ndarray, theta: np.ndarray, behavior: np.ndarray
+               ) -> np.ndarray:
+        """Local joint rotations (N, J, 4) at the new sample; ``behavior`` (N,) set indices."""
+        q = self.correspondence.update(dt, rdot, theta)
+        target = np.zeros((self.n, len(self.kset.behaviors)))
+        target[np.arange(self.n), behavior] = 1.0
+        if self.weights is None or self.blend_time <= 0.0:
+            self.weights = target
+        else:
+            step = dt / self.blend_time
+            self.weights = np.clip(self.weights + np.where(target > 0, step, -step), 0.0, 1.0)
+        return self.blend(q, self.weights)
+
+    def blend(self, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Cross-fade the behaviours' poses at q with fade weights (N, nB)."""
+        w = weights * weights * (3.0 - 2.0 * weights)  # ease in and out
+        w /= w.sum(axis=1, keepdims=True)
+        main = np.argmax(w, axis=1)
+        out = self.space.pose(q, main)
+        mixing = np.flatnonzero(w.max(axis=1) < 1.0)
+        if len(mixing) == 0:
+            return out
+        acc = out[mixing] * w[mixing, main[mixing], None, None]
+        for b in range(w.shape[1]):
+            others = mixing[(w[mixing, b] > 0.0) & (main[mixing] != b)]
+            if len(others) == 0:
+                continue
+            pose = self.space.pose_in(q[others], b)
+            ref = out[others]
+            sign = np.where(np.sum(pose * ref, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+            rows = np.searchsorted(mixing, others)
+            acc[rows] += w[others, b, None, None] * sign * pose
+        out[mixing] = rot.normalize(acc)
+        return out
+
+
+def trajectory_poses(space: PoseSpace, traj: dict[str, np.ndarray], origin: str) -> np.ndarray:
+    """Poses (rows, J, 4) for every row of a trajectory CSV (:func:`sim.trajectory.
+    read_trajectory`), in its row order; each character is animated through time in order."""
+    t, ids = traj["t"], traj["id"]
+    times, uids = np.unique(t), np.unique(ids)
+    n_t, n = len(times), len(uids)
+    order = np.lexsort((ids, t))
+    if len(t) != n_t * n or not (ids[order].reshape(n_t, n) == uids).all():
+        raise UserError(f"{origin}: every character needs one row at every sample time "
+                        f"({n} ids, {n_t} times, {len(t)} rows)")
+    rdot = np.column_stack([traj["vx"], traj["vy"], traj["vz"]])[order].reshape(n_t, n, 3)
+    theta = np.column_stack([traj["theta_x"], traj["theta_y"], traj["theta_z"]])
+    theta = theta[order].reshape(n_t, n, 3)
+    names, inverse = np.unique(traj["behavior"], return_inverse=True)
+    try:
+        behavior = behavior_indices(space.kset, list(names))[inverse][order].reshape(n_t, n)
+    except UserError as exc:
+        raise UserError(f"{origin}: {exc}") from None
+    anim = Animator(space, n)
+    out = np.empty((len(t), space.n_joints, 4))
+    prev = times[0]
+    for i, ti in enumerate(times):
+        out[order[i * n:(i + 1) * n]] = anim.update(ti - prev, rdot[i], theta[i], behavior[i])
+        prev = ti
+    return out
