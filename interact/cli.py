@@ -17,6 +17,8 @@ from interact.errors import UserError
 COMMAND_MODULES = (
     "interact.commands.simulate",
     "interact.commands.demo",
+    "interact.commands.keyframes",
+    "interact.commands.pose",
     "interact.commands.devices",
     "interact.commands.emulate",
     "interact.commands.bench",
