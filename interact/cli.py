@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "interact.commands.pose",
     "interact.commands.devices",
     "interact.commands.emulate",
+    "interact.commands.render",
     "interact.commands.bench",
 )
 

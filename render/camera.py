@@ -54,7 +54,7 @@ class Camera:
     distance: float = 4.5
     fov_y: float = math.radians(40.0)
     near: float = 0.05
-    far: float = 800.0
+    far: float = 2000.0
     follow: bool = True
     auto_distance: bool = True
 
@@ -102,13 +102,20 @@ class Camera:
         d = b - a
         return a, d / np.linalg.norm(d)
 
-    def frame_points(self, points: np.ndarray, margin: float = 1.25) -> None:
-        """Aim at the points' bounding box and back off until it fits the view."""
+    def frame_points(self, points: np.ndarray, margin: float = 1.1, aspect: float = 16 / 9
+                     ) -> None:
+        """Aim at the points' bounding box centre and move in or out (keeping the angles)
+        until every point is inside the view, with ``margin`` to spare."""
         p = np.asarray(points, float).reshape(-1, 3)
-        lo, hi = p.min(0), p.max(0)
-        self.target = (lo + hi) / 2
-        radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.8)
-        self.distance = margin * radius / math.sin(self.fov_y / 2)
+        self.target = (p.min(0) + p.max(0)) / 2
+        view = look_at(self.eye, np.asarray(self.target, float))
+        rel = p - self.target
+        x, y = rel @ view[0, :3], rel @ view[1, :3]
+        toward = rel @ -view[2, :3]  # along the line of sight, away from the eye
+        ty = math.tan(self.fov_y / 2) / margin
+        tx = ty * aspect
+        need = np.maximum(np.abs(x) / tx, np.abs(y) / ty) - toward
+        self.distance = max(float(need.max()), 1.0)
 
 
 def parse_camera(spec: str | None) -> Camera:

@@ -37,8 +37,9 @@ SHIRTS = np.array([
 @dataclass(frozen=True)
 class Look:
     """How the part ending at a joint is drawn: colour group, cross-section scale (x, z of the
-    part's frame, relative to the skeleton radius), radius factor, and how far the part
-    reaches beyond its start joint (back) and end joint (forward), in metres."""
+    part's frame, relative to the skeleton radius), radius factor, how far the part reaches
+    beyond its start joint (back) and end joint (forward), in metres, and whether it casts a
+    shadow (parts inside others' shadows need not: each caster costs a floor quad)."""
 
     color: str
     sx: float = 1.0
@@ -46,21 +47,23 @@ class Look:
     radius: float = 1.0
     back: float = 0.0
     forward: float = 0.0
+    shadow: bool = True
 
 
 LOOKS: dict[str, Look] = {
     "pelvis": Look("trousers", 1.32, 0.95, 1.0),
-    "spine": Look("shirt", 1.30, 0.88),
+    "spine": Look("shirt", 1.30, 0.88, shadow=False),
     "chest": Look("shirt", 1.36, 0.84),
-    "neck": Look("shirt", 1.30, 0.84, 0.95, forward=-0.09),
-    "head": Look("skin"),
+    "neck": Look("shirt", 1.30, 0.84, 0.95, forward=-0.09, shadow=False),
+    "head": Look("skin", shadow=False),
     "head_end": Look("skin", 0.88, 1.0, 0.92, back=-0.04),
-    "shoulder_l": Look("shirt", radius=0.95), "shoulder_r": Look("shirt", radius=0.95),
+    "shoulder_l": Look("shirt", radius=0.95, shadow=False),
+    "shoulder_r": Look("shirt", radius=0.95, shadow=False),
     "elbow_l": Look("shirt", radius=1.05), "elbow_r": Look("shirt", radius=1.05),
     "wrist_l": Look("skin"), "wrist_r": Look("skin"),
-    "hand_l": Look("skin", 0.75, 1.0, 1.0, forward=0.02),
-    "hand_r": Look("skin", 0.75, 1.0, 1.0, forward=0.02),
-    "hip_l": Look("trousers"), "hip_r": Look("trousers"),
+    "hand_l": Look("skin", 0.75, 1.0, 1.0, forward=0.02, shadow=False),
+    "hand_r": Look("skin", 0.75, 1.0, 1.0, forward=0.02, shadow=False),
+    "hip_l": Look("trousers", shadow=False), "hip_r": Look("trousers", shadow=False),
     "knee_l": Look("trousers"), "knee_r": Look("trousers"),
     "ankle_l": Look("trousers", radius=1.05), "ankle_r": Look("trousers", radius=1.05),
     "toe_l": Look("shoes", 1.25, 0.80, 1.15, back=0.055), "toe_r": Look("shoes", 1.25, 0.80,
@@ -92,15 +95,17 @@ class PartTable:
     params: np.ndarray  # (P, 2)
     scale: np.ndarray  # (P, 3)
     color: list[str]
+    shadow: np.ndarray  # (P,) bool
 
 
 def build_parts(skel: Skeleton, looks: dict[str, Look] | None = None) -> PartTable:
     """One part per bone (parent -> child) plus the root; plus hair and eyes on a joint named
     ``head`` whose child ends the head, so the face shows which way the character looks."""
     looks = LOOKS if looks is None else looks
-    names, joint, center, rots, params, scale, color = [], [], [], [], [], [], []
+    names, joint, center, rots, params, scale, color, shadow = [], [], [], [], [], [], [], []
 
-    def add(name, j, c, r3, prm, sc, col):
+    def add(name, j, c, r3, prm, sc, col, casts=False):
+        shadow.append(casts)
         names.append(name)
         joint.append(j)
         center.append(np.asarray(c, float))
@@ -112,7 +117,8 @@ def build_parts(skel: Skeleton, looks: dict[str, Look] | None = None) -> PartTab
     root = int(np.flatnonzero(skel.parents < 0)[0])
     lk = looks.get(skel.names[root], DEFAULT_LOOK)
     r = skel.radius[root] * lk.radius
-    add(skel.names[root], root, [0, 0, 0], np.eye(3), (r, 0.0), (lk.sx, 1.0, lk.sz), lk.color)
+    add(skel.names[root], root, [0, 0, 0], np.eye(3), (r, 0.0), (lk.sx, 1.0, lk.sz), lk.color,
+        lk.shadow)
     for p, c in skel.bones():
         lk = looks.get(skel.names[c], DEFAULT_LOOK)
         off = skel.offsets[c]
@@ -121,7 +127,8 @@ def build_parts(skel: Skeleton, looks: dict[str, Look] | None = None) -> PartTab
         r = skel.radius[c] * lk.radius
         half = (length + lk.back + lk.forward) / 2
         mid = d * ((length + lk.forward - lk.back) / 2)
-        add(skel.names[c], p, mid, _align_y(d), (r, half), (lk.sx, 1.0, lk.sz), lk.color)
+        add(skel.names[c], p, mid, _align_y(d), (r, half), (lk.sx, 1.0, lk.sz), lk.color,
+            lk.shadow)
     # face details on the head part: hair cap behind and above, two eyes in front
     if "head" in skel.names:
         h = skel.index("head")
@@ -137,7 +144,7 @@ def build_parts(skel: Skeleton, looks: dict[str, Look] | None = None) -> PartTab
             add("nose", h, mid + [0.0, -0.012, rh * 0.95], np.eye(3), (0.016, 0.0),
                 (0.8, 1.1, 1.0), "skin")
     return PartTable(names, np.array(joint), np.array(center), np.array(rots),
-                     np.array(params, float), np.array(scale, float), color)
+                     np.array(params, float), np.array(scale, float), color, np.array(shadow))
 
 
 class CharacterModel:
@@ -146,6 +153,10 @@ class CharacterModel:
     def __init__(self, skel: Skeleton, looks: dict[str, Look] | None = None) -> None:
         self.skel = skel
         self.parts = build_parts(skel, looks)
+        self._part_frames = np.zeros((self.n_parts, 4, 4))  # joint from part
+        self._part_frames[:, :3, :3] = self.parts.rot
+        self._part_frames[:, :3, 3] = self.parts.center
+        self._part_frames[:, 3, 3] = 1.0
         self._rest = None
 
     @property
@@ -172,16 +183,19 @@ class CharacterModel:
         body = rot.to_matrix(np.asarray(quat, float).reshape(n, 4))  # (N,3,3)
         t = self.rest_transforms(n) if joints is None else np.asarray(joints, float)
         tj = t[:, self.parts.joint]  # (N,P,4,4) the frame each part is fixed in, in S_r
-        jr, jp = tj[..., :3, :3], tj[..., :3, 3]
-        local_c = jp + np.einsum("npab,pb->npa", jr, self.parts.center)
-        local_r = jr @ self.parts.rot
-        centers = np.einsum("nab,npb->npa", body, local_c) + r[:, None, :]
-        rots = np.einsum("nab,npbc->npac", body, local_r)
+        # world from part = world from S_r @ S_r from joint @ joint from part, as one 4x4 chain
+        world = np.zeros((n, 1, 4, 4))
+        world[:, 0, :3, :3] = body
+        world[:, 0, :3, 3] = r
+        world[:, 0, 3, 3] = 1.0
+        g = world @ tj @ self._part_frames
+        centers, rots = g[..., :3, 3], g[..., :3, :3]
         return centers, rots
 
     def instances(self, r: np.ndarray, quat: np.ndarray, joints: np.ndarray | None = None,
-                  ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Capsule-mesh instance rows (N*P, 21) and owners (N*P, 2): (character, part)."""
+                  ids: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Capsule-mesh instance rows (N*P, 21), owners (N*P, 2): (character, part), and
+        which rows cast shadows (N*P,) bool."""
         centers, rots = self.part_poses(r, quat, joints)
         n, p = centers.shape[:2]
         ids = np.arange(n) if ids is None else np.asarray(ids)
@@ -192,4 +206,4 @@ class CharacterModel:
                            np.tile(self.parts.scale, (n, 1)), np.tile(self.parts.params, (n, 1)),
                            colors.reshape(-1, 3))
         owners = np.stack([np.repeat(np.arange(n), p), np.tile(np.arange(p), n)], axis=1)
-        return rows, owners
+        return rows, owners, np.tile(self.parts.shadow, n)

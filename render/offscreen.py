@@ -128,3 +128,15 @@ def probe_video(path: str | Path) -> dict:
     frames = sum(1 for _ in reader)
     reader.close()
     return {"frames": frames, "size": tuple(meta["size"]), "fps": meta["fps"]}
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``1280x720`` -> (1280, 720); a UserError names the bad option value."""
+    w, sep, h = str(text).lower().partition("x")
+    try:
+        size = (int(w), int(h))
+    except ValueError:
+        size = (0, 0)
+    if not sep or not (16 <= size[0] <= 8192 and 16 <= size[1] <= 8192):
+        raise UserError(f"--size {text!r}: expected WIDTHxHEIGHT, each 16..8192, e.g. 1280x720")
+    return size

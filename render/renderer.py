@@ -21,11 +21,11 @@ from render.font import FontAtlas, build_atlas
 from render.scene import Scene
 
 LIGHT = np.array([-0.45, 1.0, 0.55]) / np.linalg.norm([-0.45, 1.0, 0.55])  # toward the key light
-FOG = 0.012
-FLOOR_HALF_SIZE = 300.0
+FOG = 0.006  # per metre, beyond the first 25 m (shaders.py)
+FLOOR_HALF_SIZE = 700.0
 PANEL_RGBA = (0.05, 0.06, 0.08, 0.55)  # the translucent panel behind HUD text
-# Above this many capsule instances the low-poly capsule is drawn (mobs, far away anyway).
-LOD_INSTANCES = 1500
+# Capsule meshes by on-screen thickness: (segments, rings per half, minimum radius in px).
+CAPSULE_LODS = ((16, 6, 9.0), (10, 3, 2.5), (4, 1, 0.0))
 
 _SHAPE_ATTRS = ("i_r0", "i_r1", "i_r2", "i_pos", "i_scale", "i_params", "i_color")
 _SHAPE_FMT = "3f 3f 3f 3f 3f 2f 4f/i"
@@ -96,8 +96,8 @@ class Renderer:
         def shape(mesh: meshes.Mesh) -> _Instanced:
             return _Instanced(ctx, self.shape_prog, mesh, per_vertex, _SHAPE_FMT, _SHAPE_ATTRS)
 
-        self.capsule_hi = shape(meshes.capsule(16, 6))
-        self.capsule_lo = shape(meshes.capsule(8, 3))
+        self.capsule_lods = [(shape(meshes.capsule(seg, rings)), px)
+                             for seg, rings, px in CAPSULE_LODS]
         self.box = shape(meshes.box())
         self.arrow = shape(meshes.arrow())
         self.shadows = _Instanced(ctx, self.shadow_prog, None, ("in_corner",), "3f 3f 1f/i",
@@ -175,8 +175,12 @@ class Renderer:
         s["u_light"].write(light)
         s["u_fog"].value = FOG
         ctx.enable(moderngl.CULL_FACE)
-        caps = self.capsule_lo if len(scene.capsules) > LOD_INSTANCES else self.capsule_hi
-        caps.draw(scene.capsules)
+        size_px = self._screen_thickness(scene.capsules, camera)
+        drawn = size_px >= 0
+        for mesh, min_px in self.capsule_lods:
+            pick = drawn & (size_px >= min_px)
+            mesh.draw(scene.capsules[pick])
+            drawn &= ~pick
         self.box.draw(scene.boxes)
         self.arrow.draw(scene.arrows)
         ctx.disable(moderngl.CULL_FACE)
@@ -198,6 +202,26 @@ class Renderer:
             self.hud_prog["u_atlas"].value = 0
             self.glyphs.draw(self._hud_quads(scene.hud))
             ctx.disable(moderngl.BLEND)
+
+    def _screen_thickness(self, rows: np.ndarray, camera: Camera) -> np.ndarray:
+        """Approximate on-screen radius in pixels of each instance's cross-section (what its
+        tessellation around must resolve); -1 for instances wholly outside the view (frustum
+        culling of the bounding sphere, on the CPU, vectorised)."""
+        if len(rows) == 0:
+            return np.zeros(0)
+        w, h = self.size
+        view = camera.view()
+        c = rows[:, 9:12] @ view[:3, :3].T + view[:3, 3]
+        thick = rows[:, 15] * rows[:, 12:15].max(axis=1)
+        radius = thick + rows[:, 16] * rows[:, 13]
+        depth = -c[:, 2]
+        ty = math.tan(camera.fov_y / 2)
+        tx = ty * w / h
+        visible = ((depth > camera.near - radius)
+                   & (np.abs(c[:, 0]) <= depth * tx + radius * math.sqrt(1 + tx * tx))
+                   & (np.abs(c[:, 1]) <= depth * ty + radius * math.sqrt(1 + ty * ty)))
+        px = thick / np.maximum(depth, 1e-3) * (h / 2) / ty
+        return np.where(visible, px, -1.0)
 
     def _hud_quads(self, blocks: list[tuple[str, str]]) -> np.ndarray:
         """Glyph quads (with a translucent panel behind each block) for the HUD blocks."""

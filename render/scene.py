@@ -124,7 +124,8 @@ def _empty() -> np.ndarray:
 @dataclass
 class Scene:
     """One frame's content. ``owners`` (K,2) gives, for each row of ``capsules``, the character
-    index and body-part index it belongs to (-1 for scenery), so a ray hit names a body point.
+    index and body-part index it belongs to (-1 for scenery), so a ray hit names a body point;
+    ``casts`` which of them cast shadows.
     ``hud`` holds (anchor, text) blocks, anchor one of top-left, top-right, bottom-left,
     bottom-right, center."""
 
@@ -132,12 +133,17 @@ class Scene:
     boxes: np.ndarray = field(default_factory=_empty)
     arrows: np.ndarray = field(default_factory=_empty)
     owners: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    casts: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     hud: list[tuple[str, str]] = field(default_factory=list)
 
-    def add_capsules(self, rows: np.ndarray, owners: np.ndarray | None = None) -> None:
+    def add_capsules(self, rows: np.ndarray, owners: np.ndarray | None = None,
+                     casts: np.ndarray | None = None) -> None:
+        """Append capsule-mesh rows; ``casts`` says which cast a shadow (default all)."""
         self.capsules = np.concatenate([self.capsules, rows])
         own = np.full((len(rows), 2), -1, np.int32) if owners is None else owners
         self.owners = np.concatenate([self.owners, own.astype(np.int32)])
+        cast = np.ones(len(rows), bool) if casts is None else np.asarray(casts, bool)
+        self.casts = np.concatenate([self.casts, cast])
 
     def add_boxes(self, rows: np.ndarray) -> None:
         self.boxes = np.concatenate([self.boxes, rows])
@@ -146,5 +152,5 @@ class Scene:
         self.arrows = np.concatenate([self.arrows, rows])
 
     def casters(self) -> np.ndarray:
-        """Every capsule-mesh and box instance as a soft-shadow caster."""
-        return shadow_casters(np.concatenate([self.capsules, self.boxes]))
+        """The shadow-casting capsule-mesh instances and every box, as soft-shadow casters."""
+        return shadow_casters(np.concatenate([self.capsules[self.casts], self.boxes]))

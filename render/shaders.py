@@ -46,7 +46,7 @@ void main() {
     v_color = vec4(to_linear(i_color.rgb), i_color.a);
     vec3 to_v = v_world - u_eye;
     float dist = length(to_v);
-    v_fog = vec4(to_linear(sky(to_v / dist)), exp(-u_fog * dist));
+    v_fog = vec4(to_linear(sky(to_v / dist)), exp(-u_fog * max(dist - 25.0, 0.0)));
     gl_Position = u_viewproj * vec4(v_world, 1.0);
 }
 """
@@ -89,7 +89,7 @@ void main() {
     v_xz = p.xz;
     vec3 to_v = p - u_eye;
     float dist = length(to_v);
-    v_fog = vec4(sky(to_v / dist), exp(-u_fog * dist));
+    v_fog = vec4(sky(to_v / dist), exp(-u_fog * max(dist - 25.0, 0.0)));
     gl_Position = u_viewproj * vec4(p, 1.0);
 }
 """
@@ -98,16 +98,20 @@ FLOOR_COMMON = """
 float grid(vec2 p, vec2 w, float width_px) {
     vec2 q = abs(fract(p - 0.5) - 0.5) / w;
     float line = clamp(width_px * 0.5 + 0.5 - min(q.x, q.y), 0.0, 1.0);
-    return line * (1.0 - smoothstep(0.15, 0.5, max(w.x, w.y)));
+    return line * (1.0 - smoothstep(0.08, 0.35, max(w.x, w.y)));
 }
 // the floor at xz, darkened by shade (1 = unshadowed), faded into the fog colour
 vec4 floor_color(vec2 xz, float shade, vec4 fog) {
+    if (fog.a < 0.01) return vec4(fog.rgb, 1.0);  // lost in the haze: skip the pattern
     vec2 w1 = fwidth(xz);
     vec2 cell = floor(xz);
     float checker = mod(cell.x + cell.y, 2.0);
     vec3 albedo = mix(vec3(0.72, 0.71, 0.68), vec3(0.67, 0.66, 0.63), checker);
-    albedo = mix(albedo, vec3(0.45, 0.45, 0.45), grid(xz, w1, 1.4) * 0.75);
-    albedo = mix(albedo, vec3(0.58, 0.58, 0.57), grid(xz * 4.0, w1 * 4.0, 1.0) * 0.3);
+    float wmax = max(w1.x, w1.y);
+    if (wmax < 0.35) albedo = mix(albedo, vec3(0.45, 0.45, 0.45), grid(xz, w1, 1.4) * 0.75);
+    if (wmax < 0.09) {
+        albedo = mix(albedo, vec3(0.58, 0.58, 0.57), grid(xz * 4.0, w1 * 4.0, 1.0) * 0.3);
+    }
     vec2 ax = abs(xz) / max(w1, vec2(1e-6));
     albedo = mix(albedo, vec3(0.78, 0.25, 0.22), clamp(1.5 - ax.y, 0.0, 1.0) * 0.85);
     albedo = mix(albedo, vec3(0.22, 0.38, 0.82), clamp(1.5 - ax.x, 0.0, 1.0) * 0.85);
@@ -162,17 +166,24 @@ flat out float v_r;
 void main() {
     vec3 a = i_a;
     vec3 b = i_b;
+    // the key light's shadow: the segment projected along the light, widened by the radius
+    // and the penumbra (as wide as the fragment shader's, at the highest end)
     vec2 pa = a.xz - u_light.xz * (max(a.y, 0.0) / u_light.y);
     vec2 pb = b.xz - u_light.xz * (max(b.y, 0.0) / u_light.y);
-    vec2 lo = min(min(a.xz, b.xz), min(pa, pb));
-    vec2 hi = max(max(a.xz, b.xz), max(pa, pb));
     float h = max(max(a.y, b.y), 0.0);
-    float margin = 4.0 * i_radius + 0.03 + 0.25 * h / u_light.y;
-    vec2 xz = mix(lo - margin, hi + margin, in_corner);
+    float reach = i_radius + 0.02 + 0.10 * h / u_light.y + 0.15 * i_radius + 0.01;
+    vec2 lo = min(pa, pb) - reach;
+    vec2 hi = max(pa, pb) + reach;
+    // contact occlusion reaches 4 radii, and only from a part that low
+    if (min(a.y, b.y) < 4.0 * i_radius) {
+        lo = min(lo, min(a.xz, b.xz) - 4.0 * i_radius);
+        hi = max(hi, max(a.xz, b.xz) + 4.0 * i_radius);
+    }
+    vec2 xz = mix(lo, hi, in_corner);
     v_floor = vec3(xz.x, 0.0, xz.y);
     vec3 to_v = v_floor - u_eye;
     float dist = length(to_v);
-    v_fog = vec4(sky(to_v / dist), exp(-u_fog * dist));
+    v_fog = vec4(sky(to_v / dist), exp(-u_fog * max(dist - 25.0, 0.0)));
     v_a = a;
     v_b = b;
     v_r = i_radius;

@@ -98,9 +98,9 @@ class SceneBuilder:
     def build(self, snap: Snapshot, hud: list[tuple[str, str]] | None = None) -> S.Scene:
         scene = S.Scene()
         if snap.n:
-            rows, owners = self.model.instances(snap.r, snap.quat, self.joints(snap),
-                                                snap.char_ids())
-            scene.add_capsules(rows, owners)
+            rows, owners, casts = self.model.instances(snap.r, snap.quat, self.joints(snap),
+                                                       snap.char_ids())
+            scene.add_capsules(rows, owners, casts)
         on = snap.acting()
         if on.any():
             scene.add_arrows(force_arrows(snap.point[on], snap.force[on]))

@@ -1,0 +1,67 @@
+"""``interact render FILE``: a trajectory drawn headless to an MP4 or to PNG frames."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from interact.errors import UserError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "render",
+        help="render a trajectory CSV to a video or PNG frames (headless)",
+        description=(
+            "Render a trajectory (the CSV of `interact simulate` / `interact replay`) "
+            "headless through EGL: --out VIDEO.mp4 for a video, --out DIR/ for numbered PNG "
+            "frames, --sheet FILE.png for a contact sheet of key frames. --camera takes "
+            "key=value pairs: azimuth, elevation (deg), distance (m), target (x:y:z), fov "
+            "(deg), follow (0/1), e.g. azimuth=90,elevation=20."
+        ),
+    )
+    p.add_argument("file", metavar="FILE", help="trajectory CSV")
+    p.add_argument("--out", metavar="VIDEO.mp4|DIR/",
+                   help="output video (.mp4 .mkv .mov .avi) or folder (default: FILE.mp4)")
+    p.add_argument("--size", default="1280x720", metavar="WxH")
+    p.add_argument("--fps", type=float, default=60.0)
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="playback speed (0.25: four times slower)")
+    p.add_argument("--camera", metavar="SPEC", help="camera placement (see above)")
+    p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from render.camera import parse_camera
+    from render.offscreen import parse_size
+    from render.trajectory import contact_sheet, load_trajectory, render_trajectory
+
+    size = parse_size(args.size)
+    if not 1.0 <= args.fps <= 240.0:
+        raise UserError(f"--fps {args.fps:g}: must be between 1 and 240")
+    if not 0.01 <= args.speed <= 100.0:
+        raise UserError(f"--speed {args.speed:g}: must be between 0.01 and 100")
+    camera = parse_camera(args.camera)
+    traj = load_trajectory(args.file)
+    out = Path(args.out) if args.out else Path(args.file).with_suffix(".mp4")
+    start = time.perf_counter()
+    tty = sys.stderr.isatty()
+
+    def progress(done: int, total: int) -> None:
+        if tty and (done % 30 == 0 or done == total):
+            print(f"\rrendering frame {done}/{total}", end="", file=sys.stderr, flush=True)
+
+    n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
+                          progress=progress)
+    if tty:
+        print(file=sys.stderr)
+    elapsed = time.perf_counter() - start
+    print(f"wrote {n} frames ({size[0]}x{size[1]}, {args.fps:g} fps, {traj.duration:g} s of "
+          f"{len(traj.ids)} character(s)) to {out} in {elapsed:.1f} s")
+    if args.sheet:
+        sheet = contact_sheet(traj, args.sheet, camera=parse_camera(args.camera))
+        print(f"wrote contact sheet {sheet}")
+    return 0
