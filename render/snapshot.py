@@ -32,10 +32,13 @@ FORCE_EPS = 1e-6  # N: below this a force counts as absent
 class Snapshot:
     """The state of every character at one time, world frame, SI units.
 
-    ``joint_quats`` (N, J, 4) are the local joint rotations of the keyframe pose (rest pose
-    when None). ``force``/``point`` (N, 3) are the total external force on each character and
-    where it acts. ``objects`` are the extra rigid bodies as boxes (K, 3) positions,
-    (K, 4) quaternions, (K, 3) half extents; ``proxy`` a haptic proxy position (3,) or None.
+    ``rdot``/``theta`` (N, 3) are the rest of the rigid-body state R (what a pose source maps
+    into the keyframe space). ``joint_quats`` (N, J, 4) are the local joint rotations of the
+    keyframe pose, if the sender computed them; else the builder's pose source is asked, and
+    without one the rest pose is drawn. ``force``/``point`` (N, 3) are the total external
+    force on each character and where it acts. ``objects`` are the extra rigid bodies as
+    boxes: (K, 3) positions, (K, 4) quaternions, (K, 3) half extents; ``proxy`` a haptic
+    proxy position (3,) or None.
     ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
@@ -44,6 +47,8 @@ class Snapshot:
     r: np.ndarray
     quat: np.ndarray
     ids: np.ndarray | None = None
+    rdot: np.ndarray | None = None
+    theta: np.ndarray | None = None
     joint_quats: np.ndarray | None = None
     state: list[str] | None = None
     behavior: list[str] | None = None
@@ -79,12 +84,47 @@ def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLO
     return S.arrows(point, v, ARROW_RADIUS, color)
 
 
+class KeyframePoser:
+    """A pose source for :class:`SceneBuilder`: the keyframe set's pose of each snapshot
+    through the correspondence function and the behaviour cross-fades
+    (:class:`sim.correspondence.Animator`). Stateful (it integrates the distance walked), so
+    it must see snapshots in time order; a jump back in time or a new number of characters
+    starts it afresh."""
+
+    def __init__(self, set_path: str | None = None) -> None:
+        from sim.interpolation import PoseSpace
+        from sim.keyframes import load_keyframe_set
+
+        self.space = PoseSpace(load_keyframe_set(set_path))
+        self._animator = None
+        self._t = 0.0
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self.space.kset.skeleton
+
+    def __call__(self, snap: Snapshot) -> np.ndarray | None:
+        from sim.correspondence import Animator, behavior_indices
+
+        if snap.rdot is None or snap.theta is None or snap.behavior is None:
+            return None
+        if self._animator is None or self._animator.n != snap.n or snap.t < self._t:
+            self._animator = Animator(self.space, snap.n)
+            self._t = snap.t
+        b = behavior_indices(self.space.kset, snap.behavior)
+        q = self._animator.update(snap.t - self._t, snap.rdot, snap.theta, b)
+        self._t = snap.t
+        return q
+
+
 class SceneBuilder:
     """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
 
     def __init__(self, skeleton: Skeleton | None = None,
                  pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> None:
-        self.skeleton = skeleton or load_skeleton()
+        if skeleton is None:
+            skeleton = pose_fn.skeleton if isinstance(pose_fn, KeyframePoser) else load_skeleton()
+        self.skeleton = skeleton
         self.model = CharacterModel(self.skeleton)
         self.pose_fn = pose_fn
 

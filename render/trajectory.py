@@ -25,13 +25,15 @@ BODY_HEIGHT = 1.5  # m, for framing the camera around characters
 
 @dataclass
 class Trajectory:
-    """Samples of N characters at T times: ``r`` (T,N,3), ``quat`` (T,N,4), ``force`` and
-    ``point`` (T,N,3), ``state``/``behavior`` (T,N) names."""
+    """Samples of N characters at T times: ``r`` (T,N,3), ``quat`` (T,N,4), ``rdot`` and
+    ``theta`` (T,N,3), ``force`` and ``point`` (T,N,3), ``state``/``behavior`` (T,N) names."""
 
     t: np.ndarray
     ids: np.ndarray
     r: np.ndarray
     quat: np.ndarray
+    rdot: np.ndarray
+    theta: np.ndarray
     force: np.ndarray
     point: np.ndarray
     state: np.ndarray
@@ -75,12 +77,15 @@ class Trajectory:
         if not all(c in cols for c in ("qw", "qx", "qy", "qz")):
             raise UserError(f"{source}: the trajectory has no orientation columns qw,qx,qy,qz")
         quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
-        return cls(times, ids, grid(["x", "y", "z"]), quat, grid(["fx", "fy", "fz"]),
+        return cls(times, ids, grid(["x", "y", "z"]), quat, grid(["vx", "vy", "vz"]),
+                   grid(["theta_x", "theta_y", "theta_z"]), grid(["fx", "fy", "fz"]),
                    grid(["px", "py", "pz"]), names("state", "upright"),
                    names("behavior", ""), source)
 
     def snapshot(self, t: float) -> Snapshot:
-        """The characters at time ``t`` (clamped to the file's span)."""
+        """The characters at time ``t`` (clamped to the file's span): positions and
+        orientations interpolated, the rest (velocities, angles, states, force) of the sample
+        at or before ``t``."""
         t = min(max(t, float(self.t[0])), float(self.t[-1]))
         i = int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 1))
         j = min(i + 1, len(self.t) - 1)
@@ -91,7 +96,8 @@ class Trajectory:
                                            keepdims=True) + 1e-300)
         q = (1 - a) * self.quat[i] + a * qj
         q /= np.linalg.norm(q, axis=1, keepdims=True)
-        return Snapshot(t=t, r=r, quat=q, ids=self.ids, state=list(self.state[i]),
+        return Snapshot(t=t, r=r, quat=q, ids=self.ids, rdot=self.rdot[i], theta=self.theta[i],
+                        state=list(self.state[i]),
                         behavior=list(self.behavior[i]), force=self.force[i],
                         point=self.point[i])
 
@@ -151,15 +157,21 @@ def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Cam
                 speed: float = 1.0, pose_fn: Callable[[Snapshot], np.ndarray | None] | None
                 = None, samples: int = 4, times: np.ndarray | None = None
                 ) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
-    """Yield (time, snapshot, RGB image) for each frame, in time order (a stateful pose
-    source, like a cross-fading animator, sees the frames in order)."""
+    """Yield (time, snapshot, RGB image) for each frame, in time order. A stateful pose source
+    (:class:`render.snapshot.KeyframePoser`) is also shown every sample between frames, so
+    it integrates the motion at the file's rate however sparse the frames are."""
     from render.offscreen import Offscreen
 
     times = traj.frame_times(fps, speed) if times is None else np.asarray(times, float)
     targets = aim_camera(camera, traj, times)
     builder = SceneBuilder(pose_fn=pose_fn)
+    last = -np.inf
     with Offscreen(size, samples=samples) as off:
         for t, target in zip(times, targets, strict=True):
+            if pose_fn is not None:
+                for ts in traj.t[(traj.t > last) & (traj.t < t)]:
+                    pose_fn(traj.snapshot(float(ts)))
+            last = t
             camera.target = target
             snap = traj.snapshot(float(t))
             yield float(t), snap, off.render(builder.build(snap), camera)

@@ -31,12 +31,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="playback speed (0.25: four times slower)")
     p.add_argument("--camera", metavar="SPEC", help="camera placement (see above)")
     p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
+    p.add_argument("--keyframes", metavar="FILE", help="keyframe set TOML for the pose "
+                   "(default: configs/keyframes/paper.toml)")
+    p.add_argument("--rest-pose", action="store_true",
+                   help="draw the rigid body in the skeleton's rest pose, without keyframes")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from render.camera import parse_camera
     from render.offscreen import parse_size
+    from render.snapshot import KeyframePoser
     from render.trajectory import contact_sheet, load_trajectory, render_trajectory
 
     size = parse_size(args.size)
@@ -54,14 +59,18 @@ def run(args: argparse.Namespace) -> int:
         if tty and (done % 30 == 0 or done == total):
             print(f"\rrendering frame {done}/{total}", end="", file=sys.stderr, flush=True)
 
+    def poser() -> KeyframePoser | None:
+        return None if args.rest_pose else KeyframePoser(args.keyframes)
+
     n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
-                          progress=progress)
+                          pose_fn=poser(), progress=progress)
     if tty:
         print(file=sys.stderr)
     elapsed = time.perf_counter() - start
     print(f"wrote {n} frames ({size[0]}x{size[1]}, {args.fps:g} fps, {traj.duration:g} s of "
           f"{len(traj.ids)} character(s)) to {out} in {elapsed:.1f} s")
     if args.sheet:
-        sheet = contact_sheet(traj, args.sheet, camera=parse_camera(args.camera))
+        sheet = contact_sheet(traj, args.sheet, camera=parse_camera(args.camera),
+                              pose_fn=poser())
         print(f"wrote contact sheet {sheet}")
     return 0
