@@ -4,8 +4,10 @@ Protocols like Bota's (``AA`` + 36 bytes), Robotiq's (``20 4E`` + 14) and OptoFo
 (``AA 07 08 10`` + 18) are a header, a fixed length and a check. :class:`FrameDecoder` keeps
 the tail of the previous read and, per read, finds every header, checks every candidate at
 once with a vectorised check over an ``(N, L)`` array, and keeps the good frames that do not
-overlap, earliest first. That is exactly what the byte-wise rule "find the header, read L
-bytes, check; on failure drop one byte and search again" yields, at numpy speed.
+overlap, earliest first. That is what the byte-wise rule "find the header, read L bytes,
+check; on failure drop one byte and search again" yields, at numpy speed; where two good
+candidates overlap (a weak check passing by chance), the one followed by another good frame
+wins.
 
 Counting (``counters.checksum_errors`` / ``counters.resyncs``): the bytes skipped between two
 good frames form one run. A run whose length is a whole number k of frame lengths and with
@@ -107,12 +109,27 @@ class FrameDecoder:
         self._close_gap()
 
     def _non_overlapping(self, good: np.ndarray) -> np.ndarray:
+        """Pick non-overlapping frames, earliest first; but when a good frame overlaps a
+        later one and only the later one is followed by another good frame, take the later
+        (a truncated frame whose cut happens to leave a valid check, e.g. with a 16-bit sum)."""
         keep = np.zeros(good.size, bool)
+        pos = good.tolist()
+        present = set(pos)
+        L = self.length
         nxt = -1
-        for i, p in enumerate(good.tolist()):
-            if p >= nxt:
-                keep[i] = True
-                nxt = p + self.length
+        for i, p in enumerate(pos):
+            if p < nxt:
+                continue
+            j = i
+            if p + L not in present:
+                k = i + 1
+                while k < len(pos) and pos[k] < p + L:
+                    if pos[k] + L in present:
+                        j = k
+                        break
+                    k += 1
+            keep[j] = True
+            nxt = pos[j] + L
         return keep
 
     def _extend_gap(self, arr: np.ndarray, a: int, b: int) -> None:

@@ -48,6 +48,7 @@ BUILTIN: dict[str, str] = {
     "ati-serial": "devices.drivers.ati_serial:ATISerialDevice",
     "ati-netft": "devices.drivers.ati_netft:ATINetFTDevice",
     "line": "devices.drivers.line:LineDevice",
+    "spacemouse": "devices.drivers.spacemouse:SpaceMouseDevice",
 }
 
 _runtime: dict[str, type[Device]] = {}
@@ -153,8 +154,10 @@ def device_file(path: str | Path) -> Path:
 
 
 def create(url: str, *, clock: Clock | None = None, name: str | None = None,
-           **options: Any) -> Device:
-    """Build (but do not open) the device for a URL or a device TOML file."""
+           spec: dict[str, Any] | None = None, **options: Any) -> Device:
+    """Build (but do not open) the device for a URL or a device TOML file.
+
+    ``options`` override the query; ``spec`` overrides DeviceSpec fields (as ``[spec]``)."""
     file_section: Section | None = None
     if url.endswith(".toml") and "://" not in url:
         file_section = load_toml(device_file(url))
@@ -174,7 +177,7 @@ def create(url: str, *, clock: Clock | None = None, name: str | None = None,
 
     file_opts: dict[str, Any] = {}
     calibration = Calibration()
-    spec: dict[str, Any] = {}
+    spec_from_file: dict[str, Any] = {}
     tare_cfg: dict[str, Any] = {}
     if file_section is not None:
         name = name or file_section.str("name", "") or None
@@ -193,10 +196,11 @@ def create(url: str, *, clock: Clock | None = None, name: str | None = None,
         cal_sec.check_unknown()
         mount_sec.check_unknown()
         spec_sec = file_section.table("spec")
-        spec = _read_spec(spec_sec)
+        spec_from_file = _read_spec(spec_sec)
         spec_sec.check_unknown()
         file_section.check_unknown()
 
+    spec = {**spec_from_file, **(spec or {})}
     merged: dict[str, Any] = {**file_opts, **tare_cfg, **query}
     where = source
     for key in ("scale", "offset"):
@@ -220,9 +224,9 @@ def create(url: str, *, clock: Clock | None = None, name: str | None = None,
 
 
 def open(url: str, *, clock: Clock | None = None, name: str | None = None,
-         **options: Any) -> Device:
+         spec: dict[str, Any] | None = None, **options: Any) -> Device:
     """Build and open the device: ``with devices.open("mock://sine") as dev: ...``."""
-    return create(url, clock=clock, name=name, **options).open()
+    return create(url, clock=clock, name=name, spec=spec, **options).open()
 
 
 def _read_spec(sec: Section) -> dict[str, Any]:

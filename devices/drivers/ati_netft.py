@@ -69,6 +69,8 @@ class ATINetFTDevice(Device):
         self._disconnect()
         try:
             s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            # room for ~0.5 s of 7 kHz records if the reader is held up (best effort)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
             s.connect(self.address)
         except OSError as exc:
             raise DeviceError(f"{self.url}: cannot reach {self.address[0]}: "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import struct
 
 from devices.drivers.ati_netft import CMD_BIAS, CMD_START, CMD_STOP
-from devices.emulators.base import UdpEmulator
+from devices.emulators.base import UdpEmulator, num
 
 
 class NetFTEmulator(UdpEmulator):
@@ -24,7 +24,7 @@ class NetFTEmulator(UdpEmulator):
         self.requests: list[int] = []
 
     def driver_query(self) -> str:
-        return f"counts_per_force={self.cpf:g}&counts_per_torque={self.cpt:g}"
+        return f"counts_per_force={num(self.cpf)}&counts_per_torque={num(self.cpt)}"
 
     def on_datagram(self, data: bytes, addr: tuple[str, int]) -> None:
         if len(data) != 8:
@@ -37,6 +37,9 @@ class NetFTEmulator(UdpEmulator):
             self.client = addr
             self.remaining = count
             self.streaming = True
+            if not self.auto_stream:  # scripted mode: one record proves the device is there
+                for piece in self.script(["good"]):
+                    self.send_chunk(piece)
         elif command == CMD_STOP:
             self.streaming = False
         elif command == CMD_BIAS:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from devices.emulators.base import PtyEmulator
+from devices.emulators.base import PtyEmulator, num
 
 
 class ATISerialEmulator(PtyEmulator):
@@ -21,7 +21,7 @@ class ATISerialEmulator(PtyEmulator):
         self.commands: list[str] = []
 
     def driver_query(self) -> str:
-        return f"counts_per_force={self.cpf:g}&counts_per_torque={self.cpt:g}"
+        return f"counts_per_force={num(self.cpf)}&counts_per_torque={num(self.cpt)}"
 
     def on_boot(self) -> None:
         self.send(b"\r\nATI F/T controller (emulated)\r\n>")

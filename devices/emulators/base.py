@@ -33,6 +33,12 @@ import tty
 from dataclasses import dataclass, fields
 from typing import ClassVar
 
+
+def num(x: float) -> str:
+    """A number for a URL query (no '+', which a query reads as a space)."""
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
 FAULT_KINDS = ("garbage", "bad_checksum", "truncate", "status", "nan", "range")
 
 
@@ -86,8 +92,10 @@ class Emulator:
     SUPPORTED_FAULTS: ClassVar[tuple[str, ...]] = FAULT_KINDS
 
     def __init__(self, *, rate_hz: float = 1000.0, faults: Faults | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, auto_stream: bool = True) -> None:
         self.rate_hz = rate_hz
+        # False: the handshake runs as on the device but frames are only sent by write_raw
+        self.auto_stream = auto_stream
         self.faults = faults or Faults()
         for k in FAULT_KINDS:
             if getattr(self.faults, k) > 0 and k not in self.SUPPORTED_FAULTS:
@@ -97,7 +105,6 @@ class Emulator:
         self.streaming = False
         self.injected: collections.Counter[str] = collections.Counter()
         self.frame_index = 0
-        self.t0 = time.monotonic()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._stream_started: float | None = None
@@ -119,31 +126,47 @@ class Emulator:
         raise NotImplementedError
 
     # --- fault-aware frame source -------------------------------------------------------
-    def next_chunk(self) -> bytes:
-        """The bytes for the next stream frame, with faults drawn from :class:`Faults`.
+    def next_pieces(self) -> list[bytes]:
+        """The next stream frame, with faults drawn from :class:`Faults`: a list of pieces
+        (a garbage fault is its own piece before a clean frame; UDP sends each as a datagram).
 
         A fault is always followed by a clean frame, so every injected fault is one separate
         event on the wire and ``injected`` can be compared with the driver's counters.
         """
-        i = self.frame_index
-        self.frame_index += 1
-        t = time.monotonic() - self.t0
         f = self.faults
+        kind = "good"
         if not self._clean_next:
             if f.garbage and self.rng.random() < f.garbage:
-                self.injected["garbage"] += 1
-                self.injected["good"] += 1
-                self._clean_next = True
-                return self.garbage() + self.encode(i, t)
-            for kind in ("bad_checksum", "truncate", "status", "nan", "range"):
-                p = getattr(f, kind)
-                if p and self.rng.random() < p:
-                    self.injected[kind] += 1
-                    self._clean_next = True
-                    return self.encode_fault(kind, i, t)
-        self._clean_next = False
-        self.injected["good"] += 1
-        return self.encode(i, t)
+                kind = "garbage"
+            else:
+                for k in ("bad_checksum", "truncate", "status", "nan", "range"):
+                    p = getattr(f, k)
+                    if p and self.rng.random() < p:
+                        kind = k
+                        break
+        self._clean_next = kind != "good"
+        if kind == "garbage":
+            return self.script(["garbage", "good"])
+        return self.script([kind])
+
+    def script(self, kinds: list[str]) -> list[bytes]:
+        """The pieces for an exact sequence of ``good`` frames, ``garbage`` runs and faults
+        (tests send these with :meth:`write_raw` and know what the driver must count)."""
+        out = []
+        for kind in kinds:
+            self.injected[kind] += 1
+            if kind == "garbage":
+                out.append(self.garbage())
+                continue
+            i = self.frame_index
+            self.frame_index += 1
+            t = self.frame_time(i)
+            out.append(self.encode(i, t) if kind == "good" else self.encode_fault(kind, i, t))
+        return out
+
+    def frame_time(self, i: int) -> float:
+        """Emulator time of frame ``i``: on the nominal grid, so values repeat run to run."""
+        return i / self.rate_hz if self.rate_hz > 0 else 0.0
 
     FRAME_LEN: ClassVar[int] = 0  # binary protocols: garbage never a whole number of frames
 
@@ -263,10 +286,11 @@ class PtyEmulator(Emulator):
                 return 0
             sent = 0
             view = memoryview(data)
-            deadline = time.monotonic() + 0.5
+            deadline = time.monotonic() + 0.5  # give up after 0.5 s without progress
             while sent < len(data):
                 try:
                     sent += os.write(self._master, view[sent:])
+                    deadline = time.monotonic() + 0.5
                 except BlockingIOError:
                     if time.monotonic() > deadline:
                         break
@@ -277,8 +301,11 @@ class PtyEmulator(Emulator):
                     raise
             return sent
 
-    def write_raw(self, data: bytes, chunk: int | None = None, pause: float = 0.0) -> None:
+    def write_raw(self, data: bytes | list[bytes], chunk: int | None = None,
+                  pause: float = 0.0) -> None:
         """Send exact bytes, optionally ``chunk`` bytes at a time with ``pause`` s between."""
+        if isinstance(data, list):
+            data = b"".join(data)
         if chunk is None:
             self.send(data)
             return
@@ -310,13 +337,13 @@ class PtyEmulator(Emulator):
                     data = b""
                 if data:
                     self.on_input(data)
-            if self.streaming and period:
+            if self.streaming and period and self.auto_stream:
                 now = time.monotonic()
                 if self._stream_started is None:
                     self._stream_started = now
                 if now >= next_t:
                     n = min(int((now - next_t) / period) + 1, 1000)
-                    self.send(b"".join(self.next_chunk() for _ in range(n)))
+                    self.send(b"".join(b"".join(self.next_pieces()) for _ in range(n)))
                     next_t += n * period
                     if now - next_t > 0.5:  # fell far behind (suspended): do not flood
                         next_t = now
@@ -344,8 +371,8 @@ class UdpEmulator(Emulator):
     """A device answering on a loopback UDP port; :attr:`port` is ``127.0.0.1:N``.
 
     Subclasses implement ``on_datagram(data, addr)``, ``encode`` / ``encode_fault`` and set
-    ``self.streaming`` and ``self.client`` (where stream datagrams go). Each chunk from
-    :meth:`next_chunk` is sent as its own datagram; a garbage fault is a separate datagram.
+    ``self.streaming`` and ``self.client`` (where stream datagrams go). Each piece from
+    :meth:`next_pieces` is its own datagram (so a garbage fault is a separate datagram).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, **kw) -> None:
@@ -443,18 +470,15 @@ class UdpEmulator(Emulator):
                 except OSError:
                     pass
             now = time.monotonic()
-            if not (self.streaming and period):
+            if not (self.streaming and period and self.auto_stream):
                 next_t, started = now, None
                 continue
             started = started or now
             if now >= next_t:
                 n = min(int((now - next_t) / period) + 1, 1000)
                 for _ in range(n):
-                    chunk = self.next_chunk()
-                    if self._garbage_prefix is not None:
-                        self.send_chunk(self._garbage_prefix)
-                        self._garbage_prefix = None
-                    self.send_chunk(chunk)
+                    for piece in self.next_pieces():
+                        self.send_chunk(piece)
                     if self.remaining:
                         self.remaining -= 1
                         if not self.remaining:
@@ -465,10 +489,3 @@ class UdpEmulator(Emulator):
                     next_t = now
             if self.faults.hangup_after and now - started >= self.faults.hangup_after:
                 self.hang_up()
-
-    _garbage_prefix: bytes | None = None
-
-    def garbage(self) -> bytes:
-        """Garbage goes out as its own datagram before the next good one."""
-        self._garbage_prefix = super().garbage()
-        return b""

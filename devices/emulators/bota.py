@@ -71,8 +71,8 @@ class BotaEmulator(PtyEmulator):
             return encode_frame(tuple(v), timestamp=ts)[: self.rng.randint(1, FRAME_LEN - 1)]
         if kind == "status":
             return encode_frame(tuple(v), status=0x0004, timestamp=ts)
-        if kind == "nan":
-            v[self.rng.randrange(6)] = float("nan")
+        if kind == "nan":  # NaN or an infinity in one channel
+            v[self.rng.randrange(6)] = self.rng.choice((float("nan"), float("inf"), -float("inf")))
         elif kind == "range":
             v[2] = 1.0e5
         return encode_frame(tuple(v), timestamp=ts)

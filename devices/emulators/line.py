@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import urllib.parse
 
-from devices.emulators.base import PtyEmulator
+from devices.emulators.base import PtyEmulator, num
 
 FORMATS = ("csv", "hx711", "hapkit")
 # the line:// options that read each format
@@ -33,7 +33,7 @@ class LineEmulator(PtyEmulator):
         q = "&".join(f"{k}={urllib.parse.quote(v, safe='')}" for k, v in
                      (p.split("=", 1) for p in URL_OPTIONS[self.format].split("&")))
         if self.format == "hx711":
-            q += f"&scale={1 / self.cpn:g}"
+            q += f"&scale={num(1 / self.cpn)}"
         return q
 
     def on_boot(self) -> None:

@@ -6,7 +6,7 @@ import struct
 
 from devices.checks import sum16
 from devices.drivers.optoforce import ACK, FRAME_LENS, HEADERS
-from devices.emulators.base import PtyEmulator
+from devices.emulators.base import PtyEmulator, num
 
 
 def encode_frame(axes: int, counter: int, counts: list[int], status: int = 0,
@@ -34,8 +34,8 @@ class OptoForceEmulator(PtyEmulator):
         self.zero = [0] * 6
 
     def driver_query(self) -> str:
-        return (f"axes={self.axes}&counts_per_n={self.counts_per_n:g}"
-                f"&counts_per_nm={self.counts_per_nm:g}")
+        return (f"axes={self.axes}&counts_per_n={num(self.counts_per_n)}"
+                f"&counts_per_nm={num(self.counts_per_nm)}")
 
     def on_boot(self) -> None:
         self.streaming = self.stream_at_boot
