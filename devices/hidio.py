@@ -110,12 +110,13 @@ def open_path(api: Any, info: dict, owner: str) -> Any:
     except OSError as exc:
         text = as_text(path)
         denied = isinstance(exc, PermissionError) or exc.errno in (errno.EACCES, errno.EPERM)
+        if denied or (text.startswith("/dev/") and os.path.exists(text)
+                      and not os.access(text, os.R_OK | os.W_OK)):
+            raise DevicePermissionError(f"{owner}: permission denied on {text}: "
+                                        + PERMISSION_HINT) from None
         if text.startswith("/dev/") and not os.path.exists(text):
             raise DeviceNotFound(f"{owner}: {text} vanished before it could be opened "
                                  "(unplugged?)") from None
-        if denied or (text.startswith("/dev/") and not os.access(text, os.R_OK | os.W_OK)):
-            raise DevicePermissionError(f"{owner}: permission denied on {text}: "
-                                        + PERMISSION_HINT) from None
         raise DeviceError(f"{owner}: cannot open HID interface {text} ({exc}); another program "
                           "may hold it, or this user lacks access: " + PERMISSION_HINT) from None
     return dev
