@@ -8,7 +8,7 @@ the CLI takes degrees. Matrices are row-major numpy (``M @ column_vector``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -57,6 +57,9 @@ class Camera:
     far: float = 2000.0
     follow: bool = True
     auto_distance: bool = True
+
+    def copy(self) -> Camera:
+        return replace(self, target=np.array(self.target, float))
 
     @property
     def eye(self) -> np.ndarray:

@@ -25,6 +25,37 @@ def create_headless_context() -> moderngl.Context:
         ) from None
 
 
+class RenderTarget:
+    """A framebuffer to draw into (multisampled when ``samples`` > 1) and, if multisampled,
+    the single-sample one it resolves into, which is what :meth:`read` returns."""
+
+    def __init__(self, ctx: moderngl.Context, size: tuple[int, int], samples: int = 0) -> None:
+        self.ctx = ctx
+        self.size = (int(size[0]), int(size[1]))
+        self.samples = min(samples, ctx.max_samples) if samples > 1 else 0
+        self.fbo = ctx.framebuffer(ctx.renderbuffer(self.size, 4, samples=self.samples),
+                                   ctx.depth_renderbuffer(self.size, samples=self.samples))
+        self.resolved = (ctx.framebuffer(ctx.renderbuffer(self.size, 4)) if self.samples
+                         else self.fbo)
+
+    def resolve(self) -> None:
+        if self.samples:
+            self.ctx.copy_framebuffer(self.resolved, self.fbo)
+
+    def read(self) -> np.ndarray:
+        """The resolved frame as (H, W, 3) uint8 RGB, top row first."""
+        w, h = self.size
+        raw = self.resolved.read(components=3, alignment=1)
+        return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1]
+
+    def release(self) -> None:
+        for fb in {self.fbo, self.resolved}:
+            for att in (*fb.color_attachments, fb.depth_attachment):
+                if att is not None:
+                    att.release()
+            fb.release()
+
+
 class Offscreen:
     """A renderer with its own headless context and framebuffer; ``render`` returns pixels."""
 
@@ -32,30 +63,18 @@ class Offscreen:
                  ctx: moderngl.Context | None = None) -> None:
         self.ctx = ctx or create_headless_context()
         self.size = (int(size[0]), int(size[1]))
-        samples = min(samples, self.ctx.max_samples) if samples > 1 else 0
-        self.samples = samples
+        self.target = RenderTarget(self.ctx, self.size, samples)
+        self.samples = self.target.samples
         self.renderer = Renderer(self.ctx, self.size)
-        self._make_targets()
-
-    def _make_targets(self) -> None:
-        ctx, size = self.ctx, self.size
-        self.color = ctx.renderbuffer(size, 4, samples=self.samples)
-        self.depth = ctx.depth_renderbuffer(size, samples=self.samples)
-        self.fbo = ctx.framebuffer(self.color, self.depth)
-        if self.samples:
-            self.resolved = ctx.framebuffer(ctx.renderbuffer(size, 4))
-        else:
-            self.resolved = self.fbo
 
     @property
     def gl_renderer(self) -> str:
         return str(self.ctx.info["GL_RENDERER"])
 
     def draw(self, scene: Scene, camera: Camera) -> None:
-        """Render without reading back (for timing); ``finish`` waits for the GPU."""
-        self.renderer.draw(scene, camera, self.fbo)
-        if self.samples:
-            self.ctx.copy_framebuffer(self.resolved, self.fbo)
+        """Render without reading back (for timing); ``finish`` waits for the GL."""
+        self.renderer.draw(scene, camera, self.target.fbo)
+        self.target.resolve()
 
     def finish(self) -> None:
         self.ctx.finish()
@@ -63,10 +82,9 @@ class Offscreen:
     def render(self, scene: Scene, camera: Camera) -> np.ndarray:
         """The frame as (H, W, 3) uint8 RGB, top row first."""
         self.draw(scene, camera)
-        w, h = self.size
-        raw = self.resolved.read(components=3, alignment=1)
+        image = self.target.read()
         self.renderer.check_error()
-        return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1]
+        return image
 
     def release(self) -> None:
         self.ctx.release()

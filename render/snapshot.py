@@ -73,15 +73,17 @@ class Snapshot:
         return np.linalg.norm(self.force, axis=1) > FORCE_EPS
 
 
-def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLOR
-                 ) -> np.ndarray:
-    """Arrows ending at the application points, pointing along the forces, length growing
-    linearly with magnitude (``ARROW_M_PER_N``) between the min and max lengths."""
+def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLOR,
+                 pull: bool = False) -> np.ndarray:
+    """Arrows along the forces, length growing linearly with magnitude (``ARROW_M_PER_N``,
+    between the min and max lengths): ending at the application points (a push), or with
+    ``pull`` starting there (the mouse's spring, which pulls toward the cursor)."""
     f = np.asarray(force, float).reshape(-1, 3)
     mag = np.linalg.norm(f, axis=1)
     length = np.clip(mag * ARROW_M_PER_N, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
     v = f / np.maximum(mag, 1e-12)[:, None] * length[:, None]
-    return S.arrows(point, v, ARROW_RADIUS, color)
+    tip = np.asarray(point, float).reshape(-1, 3) + (v if pull else 0.0)
+    return S.arrows(tip, v, ARROW_RADIUS, color)
 
 
 class KeyframePoser:
@@ -147,7 +149,7 @@ class SceneBuilder:
             scene.add_capsules(S.spheres(snap.point[on], 0.02, ARROW_COLOR))
         if snap.poke is not None:
             p, f = snap.poke
-            scene.add_arrows(force_arrows(p, f, POKE_COLOR))
+            scene.add_arrows(force_arrows(p, f, POKE_COLOR, pull=True))
             scene.add_capsules(S.spheres(p, 0.022, POKE_COLOR))
         if snap.objects is not None and len(snap.objects[0]):
             pos, quat, half = snap.objects
