@@ -426,7 +426,7 @@ class Device:
         measured = self.calibration.measured(raw)
         ok, why = self._validity(measured, valid, reasons, self.info.spec.force_range,
                                  self.info.spec.torque_range)
-        self._feed_tare(measured, ok)
+        n_taring = self._tare_gate(measured, ok)
         forces, torques = self.calibration.mount_wrench(measured)
         out = []
         for i in range(n):
@@ -434,7 +434,7 @@ class Device:
                             t_device=None if t_device is None else _opt_float(t_device[i]),
                             extras=dict(extras[i]) if extras is not None else {},
                             force=forces[i].copy(), torque=torques[i].copy())
-            self._finish(s, ok[i], why[i], measured[i])
+            self._finish(s, ok[i], why[i], measured[i], i < n_taring)
             out.append(s)
         return out
 
@@ -470,7 +470,7 @@ class Device:
         ok, why = self._validity(measured6, valid, reasons, None, None)
         why = [w if f else (w or "not finite") for w, f in zip(why, finite, strict=True)]
         ok = ok & finite
-        self._feed_tare(measured6, ok)
+        n_taring = self._tare_gate(measured6, ok)
         mounted = self.calibration.mount_position(measured6[:, :3])
         quat_m = self.calibration.mount_orientation(quat)
         is_handle = self.kind == "handle"
@@ -495,7 +495,7 @@ class Device:
                                              force_command=fcmd[i].copy(), **common)
             else:
                 s = PoseSample(**common)
-            self._finish(s, ok[i], why[i], measured6[i])
+            self._finish(s, ok[i], why[i], measured6[i], i < n_taring)
             out.append(s)
         return out
 
@@ -526,28 +526,40 @@ class Device:
         ok &= finite & inrange
         return ok, why
 
-    def _feed_tare(self, measured: np.ndarray, ok: np.ndarray) -> None:
+    def _tare_gate(self, measured: np.ndarray, ok: np.ndarray) -> int:
+        """Rows at the start of this batch to flag 'taring' (only while no bias exists)."""
+        ready_before = self._bias_ready
+        n = self._feed_tare(measured, ok)
         if self._tare_rows is None:
-            return
-        rows = measured[ok]
-        if rows.shape[0]:
-            self._tare_rows.append(rows)
-        got = sum(r.shape[0] for r in self._tare_rows)
-        if got >= self._tare_needed:
-            stacked = np.concatenate(self._tare_rows)[: self._tare_needed]
-            bias = np.zeros(6)
-            bias[:] = stacked.mean(axis=0)
-            self.calibration.bias = bias
-            self._tare_rows = None
             self._bias_ready = True
-            self._tare_done.set()
+        return 0 if ready_before else n
 
-    def _finish(self, s: Sample, ok: bool, why: str | None, measured: np.ndarray) -> None:
+    def _feed_tare(self, measured: np.ndarray, ok: np.ndarray) -> int:
+        """Feed a pending tare; returns how many leading rows of this batch came before the
+        bias was ready (all rows if the tare is still going, 0 if none is pending)."""
+        if self._tare_rows is None:
+            return 0
+        idx = np.flatnonzero(ok)
+        have = sum(r.shape[0] for r in self._tare_rows)
+        need = self._tare_needed - have
+        if idx.size < need:
+            self._tare_rows.append(measured[idx])
+            return measured.shape[0]
+        self._tare_rows.append(measured[idx[:need]])
+        bias = np.zeros(6)
+        bias[:] = np.concatenate(self._tare_rows).mean(axis=0)
+        self.calibration.bias = bias
+        self._tare_rows = None
+        self._tare_done.set()
+        return int(idx[need - 1]) + 1
+
+    def _finish(self, s: Sample, ok: bool, why: str | None, measured: np.ndarray,
+                taring: bool) -> None:
         if not ok:
             s.invalidate(why or "invalid")
             s.extras["raw"] = {"measured": measured.copy()}
             self.counters.invalid += 1
-        elif not self._bias_ready:
+        elif taring:
             s.invalidate("taring")
 
     def _next_seq(self) -> int:
