@@ -154,3 +154,17 @@ def test_calibration_pose_mount():
     q = cal.mount_orientation(np.array([[1.0, 0, 0, 0]]))
     assert np.allclose(q, [[np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0]])
     assert np.allclose(cal.to_device_force([0, 0, 1]), [0, 1, 0])
+
+
+def test_every_shipped_device_file_loads():
+    from interact.configfile import CONFIG_DIR
+
+    files = sorted((CONFIG_DIR / "devices").glob("*.toml"))
+    assert len(files) >= 8
+    for f in files:
+        dev = devices.create(str(f), clock=devices.SimClock())
+        assert dev.name and dev.scheme
+        if dev.scheme == "mock":
+            with dev:
+                dev.clock.advance(2.0)
+                assert dev.poll()
