@@ -79,7 +79,11 @@ def driver_class(scheme: str, target: str = "") -> type[Device]:
         cls: Any = _runtime[scheme]
     elif scheme in BUILTIN:
         module, _, attr = BUILTIN[scheme].partition(":")
-        cls = getattr(importlib.import_module(module), attr)
+        try:
+            cls = getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:  # e.g. a driver's optional library
+            raise DeviceError(f"{scheme}://: driver {BUILTIN[scheme]} unavailable: "
+                              f"{type(exc).__name__}: {exc}") from None
     else:
         ep = _entry_points().get(scheme)
         if ep is None:
