@@ -49,6 +49,7 @@ BUILTIN: dict[str, str] = {
     "ati-netft": "devices.drivers.ati_netft:ATINetFTDevice",
     "line": "devices.drivers.line:LineDevice",
     "spacemouse": "devices.drivers.spacemouse:SpaceMouseDevice",
+    "godirect": "devices.drivers.godirect:GoDirectDevice",
 }
 
 _runtime: dict[str, type[Device]] = {}

@@ -272,6 +272,7 @@ class GoDirectDevice(Device):
             self.emulator = GDXForEmulator()
             self.fake = FakeHidApi([self.emulator])
         self._dev: Any = None
+        self._api: Any = None
         self.rejected: collections.Counter[str] = collections.Counter()
         self.sensors: dict[int, SensorInfo] = {}
         self.device_info: GoDirectInfo | None = None
@@ -325,7 +326,9 @@ class GoDirectDevice(Device):
 
     # ------------------------------------------------------------------ connection
     def _connect(self) -> None:
-        api = hidio.hid_api(self.fake)
+        if self._api is None:  # kept for reconnects
+            self._api = hidio.hid_api(self.fake)
+        api = self._api
         found = hidio.enumerate_ids(api, [(VID, PID)], self.serial)
         if not found:
             raise hidio.not_found(self.url, "Go Direct sensor", self.serial)

@@ -166,6 +166,7 @@ class SpaceMouseDevice(Device):
         self.info.spec = self.info.spec.updated({"workspace_min": (-lim,) * 3,
                                                  "workspace_max": (lim,) * 3})
         self._dev: Any = None
+        self._api: Any = None
         self._layout = "auto"
         self._reset_state()
 
@@ -180,7 +181,9 @@ class SpaceMouseDevice(Device):
 
     # ------------------------------------------------------------------ connection
     def _connect(self) -> None:
-        api = hidio.hid_api(self._fake)
+        if self._api is None:  # kept for reconnects
+            self._api = hidio.hid_api(self._fake)
+        api = self._api
         found = hidio.enumerate_ids(api, MODELS, self.serial)
         chosen = hidio.pick_interface(found, USAGE_PAGE, USAGE)
         if not chosen:
