@@ -14,6 +14,7 @@ default). It declares
   degrees per joint (Blender's XYZ order, see :func:`sim.rotations.from_euler_xyz`);
   ``mirror = "other"`` makes an animation the left-right mirror image of another;
 - ``[[keyframe]]``: single keyframes anywhere in Q (not on a line);
+- ``[[import]] mapping = "FILE"``: glTF animation clips placed on lines (:mod:`sim.gltf_io`);
 - ``[correspondence]``: the stride lengths of the correspondence function (§5.2).
 
 Everything is validated on load; a mistake is refused with one line that names the file, the

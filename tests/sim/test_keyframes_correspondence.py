@@ -136,3 +136,17 @@ def test_poses_along_simulated_pushes_never_jump(kset, pushed_poses):
     # and the character did move its limbs: the poses are not frozen
     assert step.max() > 5
     np.testing.assert_allclose(np.linalg.norm(poses, axis=-1), 1.0, atol=1e-9)
+
+
+def test_an_added_dimension_is_driven_by_the_caller(tmp_path):
+    from .test_keyframes_set import HEADER, WALK, write_set
+
+    header = HEADER + '[dimension.emotion]\nrange = [0, 1]\ndefault = 0.2\n'
+    kset = load_keyframe_set(write_set(tmp_path, WALK, header))
+    corr = Correspondence(kset, 2)
+    q = corr.update(0.01, np.zeros((2, 3)), np.zeros((2, 3)))
+    e = kset.dim("emotion")
+    np.testing.assert_allclose(q[:, e], 0.2)  # its default until the AI sets it
+    corr.set("emotion", np.array([0.0, 1.5]))
+    q = corr.update(0.01, np.zeros((2, 3)), np.zeros((2, 3)))
+    np.testing.assert_allclose(q[:, e], [0.0, 1.0])  # clipped to the declared range
