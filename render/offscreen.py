@@ -48,6 +48,15 @@ class RenderTarget:
         raw = self.resolved.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1]
 
+    def read_depth(self) -> np.ndarray:
+        """Window-space depth (H, W) float32 in [0, 1], top row first; 1 where nothing was
+        drawn. Single-sample targets only (what the picking and the tests read)."""
+        if self.samples:
+            raise ValueError("depth can only be read from a single-sample target")
+        w, h = self.size
+        raw = self.fbo.read(components=1, attachment=-1, dtype="f4")
+        return np.frombuffer(raw, np.float32).reshape(h, w)[::-1]
+
     def release(self) -> None:
         for fb in {self.fbo, self.resolved}:
             for att in (*fb.color_attachments, fb.depth_attachment):

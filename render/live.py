@@ -1,0 +1,58 @@
+"""Rendering a live session without a window: ``interact run --headless --video FILE.mp4``.
+
+The session hands :meth:`LiveVideo.write` a snapshot each time a video frame is due (every
+``1 / fps`` seconds of session time); the frame is drawn headless and encoded at once, so the
+file grows as the session runs and nothing is held in memory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from render.camera import Camera
+from render.offscreen import Offscreen, VideoWriter
+from render.snapshot import SceneBuilder, Snapshot, hud_blocks
+
+
+class LiveVideo:
+    """Snapshots in, MP4 frames out. ``due(t)`` says whether session time ``t`` has reached
+    the next frame; ``write`` draws and encodes one (the camera follows the characters)."""
+
+    def __init__(self, path: str | Path, size: tuple[int, int] = (1280, 720),
+                 fps: float = 60.0, camera: Camera | None = None,
+                 pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
+                 samples: int = 4) -> None:
+        self.fps = fps
+        self.camera = camera or Camera()
+        self.builder = SceneBuilder(pose_fn=pose_fn)
+        self.writer = VideoWriter(path, size, fps)
+        self.off = Offscreen(size, samples=samples)
+        self._next_t: float | None = None
+
+    @property
+    def frames(self) -> int:
+        return self.writer.frames
+
+    def due(self, t: float) -> bool:
+        return self._next_t is None or t >= self._next_t - 1e-9
+
+    def write(self, snap: Snapshot) -> None:
+        if self.camera.follow and snap.n:
+            c = np.asarray(snap.r, float).mean(axis=0)
+            self.camera.target = np.array([c[0], 0.75, c[2]])
+        scene = self.builder.build(snap, hud_blocks(snap))
+        self.writer.write(self.off.render(scene, self.camera))
+        self._next_t = (snap.t if self._next_t is None else self._next_t) + 1.0 / self.fps
+
+    def close(self) -> None:
+        self.writer.close()
+        self.off.release()
+
+    def __enter__(self) -> LiveVideo:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

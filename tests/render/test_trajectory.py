@@ -1,0 +1,165 @@
+"""A simulated push, rendered: the body moves and tilts as the trajectory says, the force
+arrow shows exactly while the force acts, and videos / frames / the CLI come out right."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from interact.cli import main
+from render.camera import Camera
+from render.offscreen import probe_video
+from render.snapshot import KeyframePoser, SceneBuilder
+from render.trajectory import contact_sheet, key_times, load_trajectory, render_trajectory
+from sim import rotations as rot
+
+from .test_headless import H, W, silhouette
+
+
+@pytest.fixture(scope="module")
+def push_csv(tmp_path_factory):
+    """2.2 s of one character taking the paper's strong push to the chest at t = 0.3 s."""
+    path = tmp_path_factory.mktemp("traj") / "push.csv"
+    assert main(["simulate", "--characters", "1", "--duration", "2.2",
+                 "--impact", "at=0.3,force=strong,h=1.0,pos=0,dir=0", "--out", str(path)]) == 0
+    return path
+
+
+def principal_angle(mask: np.ndarray) -> float:
+    """Direction of the mask's long axis in the image (radians, 0 = right, -pi/2 = up)."""
+    ys, xs = np.nonzero(mask)
+    pts = np.stack([xs - xs.mean(), ys - ys.mean()])
+    w, v = np.linalg.eigh(pts @ pts.T)
+    axis = v[:, np.argmax(w)]
+    return math.atan2(axis[1], axis[0])
+
+
+def line_angle(a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    return math.atan2(d[1], d[0])
+
+
+def axis_gap(a: float, b: float) -> float:
+    """Angle between two undirected lines."""
+    d = (a - b) % math.pi
+    return min(d, math.pi - d)
+
+
+def test_push_moves_and_tilts_the_silhouette_as_the_trajectory_says(off, push_csv):
+    traj = load_trajectory(push_csv)
+    builder = SceneBuilder()  # rest pose: the body's silhouette is the rigid body's
+    cam = Camera(target=np.array([0.0, 0.7, -0.4]), distance=4.5, azimuth=math.radians(90),
+                 elevation=math.radians(5), follow=False)
+    tilt = np.degrees(np.abs(traj.theta[:, 0, 2]))
+    t_tilted = float(traj.t[np.argmax(tilt > 30)])  # mid-fall, 30 degrees back
+    assert traj.state[np.searchsorted(traj.t, t_tilted), 0] == "falling"
+    frames = {}
+    for t in (0.2, t_tilted):
+        snap = traj.snapshot(t)
+        _, mask = silhouette(off, builder.build(snap, hud=[]), cam)
+        ys, xs = np.nonzero(mask)
+        up = rot.rotate(snap.quat[0], np.array([0.0, 1.0, 0.0]))
+        body = cam.project(np.stack([snap.r[0] - 0.8 * up, snap.r[0] + 0.7 * up]), W, H)
+        frames[t] = (np.array([xs.mean(), ys.mean()]), principal_angle(mask), body,
+                     cam.project(snap.r[0], W, H))
+    (c0, a0, body0, com0), (c1, a1, body1, com1) = frames[0.2], frames[t_tilted]
+    # it moves the way its centre of mass moves on screen...
+    moved, expected = c1 - c0, com1 - com0
+    assert np.linalg.norm(moved) > 5
+    assert np.dot(moved, expected) / (np.linalg.norm(moved) * np.linalg.norm(expected)) > 0.9
+    # ...and leans the way its body axis leans: upright first, then tilted as the file says
+    assert axis_gap(a0, line_angle(*body0)) < math.radians(5)
+    assert axis_gap(a1, line_angle(*body1)) < math.radians(8)
+    assert axis_gap(a1, a0) > math.radians(20)
+
+
+def test_force_arrow_shows_while_the_force_acts_and_not_after(off, push_csv):
+    traj = load_trajectory(push_csv)
+    acting = np.linalg.norm(traj.force[:, 0], axis=1) > 0
+    on = traj.t[acting]
+    assert len(on) > 2
+    builder = SceneBuilder()
+    cam = Camera(target=np.array([0.0, 0.8, 0.0]), distance=3.5, azimuth=math.radians(60),
+                 follow=False)
+    for t, expect in ((on[0] - 0.05, False), (on[len(on) // 2], True), (on[-1] + 0.05, False),
+                      (on[-1] + 0.5, False)):
+        snap = traj.snapshot(float(t))
+        scene = builder.build(snap, hud=[])
+        assert (len(scene.arrows) > 0) == expect, t
+        if expect:
+            with_arrow = off.render(scene, cam).astype(int)
+            scene.arrows = scene.arrows[:0]
+            without = off.render(scene, cam).astype(int)
+            changed = np.abs(with_arrow - without).sum(axis=2) > 30
+            ys, xs = np.nonzero(changed)
+            assert len(xs) > 30
+            # the arrow is drawn at the application point the file gives, along the force
+            tip = cam.project(snap.point[0], W, H)
+            tail = cam.project(snap.point[0] - snap.force[0] / 1000.0, W, H)
+            d = np.hypot(xs - tip[0], ys - tip[1])
+            assert d.min() < 4
+            assert np.hypot(xs - tail[0], ys - tail[1]).min() < 4
+
+
+def test_keyframe_pose_changes_the_falling_body(off, push_csv):
+    traj = load_trajectory(push_csv)
+    poser = KeyframePoser()
+    t_fall = float(traj.t[np.argmax(traj.state[:, 0] == "falling")]) + 0.3
+    q = None
+    for t in traj.t[traj.t <= t_fall]:
+        q = poser(traj.snapshot(float(t)))
+    assert q.shape == (1, poser.skeleton.n_joints, 4)
+    assert np.abs(q[..., 0]).min() < 0.99  # some joint bent away from the rest pose
+    cam = Camera(target=np.array([0.0, 0.6, -0.5]), distance=4.0, follow=False)
+    snap = traj.snapshot(t_fall)
+    _, rest = silhouette(off, SceneBuilder().build(snap, hud=[]), cam)
+    snap.joint_quats = q
+    _, posed = silhouette(off, SceneBuilder().build(snap, hud=[]), cam)
+    assert (rest ^ posed).sum() > 0.15 * rest.sum()
+
+
+def test_mp4_has_the_frame_count_and_size(tmp_path, push_csv):
+    traj = load_trajectory(push_csv)
+    out = tmp_path / "push.mp4"
+    n = render_trajectory(traj, out, size=(160, 96), fps=15.0)
+    assert n == math.floor(traj.duration * 15.0 + 1e-9) + 1
+    info = probe_video(out)
+    assert info["frames"] == n and info["size"] == (160, 96) and info["fps"] == 15.0
+    half = render_trajectory(traj, tmp_path / "slow.mp4", size=(160, 96), fps=15.0, speed=0.5)
+    assert half == math.floor(traj.duration * 30.0 + 1e-9) + 1
+
+
+def test_png_frames_and_contact_sheet(tmp_path, push_csv):
+    from PIL import Image
+
+    traj = load_trajectory(push_csv)
+    n = render_trajectory(traj, tmp_path / "frames", size=(96, 64), fps=5.0)
+    files = sorted((tmp_path / "frames").glob("frame_*.png"))
+    assert len(files) == n == math.floor(traj.duration * 5 + 1e-9) + 1
+    assert Image.open(files[0]).size == (96, 64)
+    times = key_times(traj, 6)
+    acting = traj.t[np.linalg.norm(traj.force[:, 0], axis=1) > 0]
+    assert len(times) == 6 and times[0] == traj.t[0] and times[-1] == traj.t[-1]
+    assert any(acting[0] <= t <= acting[-1] for t in times)  # a still mid-push
+    sheet = contact_sheet(traj, tmp_path / "sheet.png", tile=(96, 64), cols=3)
+    assert Image.open(sheet).size == (288, 128)
+
+
+def test_render_cli(tmp_path, push_csv, capsys):
+    out = tmp_path / "cli.mp4"
+    assert main(["render", str(push_csv), "--out", str(out), "--size", "128x96", "--fps", "10",
+                 "--camera", "azimuth=90,elevation=20", "--sheet",
+                 str(tmp_path / "s.png")]) == 0
+    assert "wrote 23 frames" in capsys.readouterr().out
+    assert probe_video(out)["frames"] == 23 and (tmp_path / "s.png").is_file()
+    assert main(["render", str(push_csv), "--out", str(tmp_path / "x.mp4"),
+                 "--size", "127x96"]) == 2
+    assert "even" in capsys.readouterr().err
+    assert main(["render", str(push_csv), "--camera", "zoom=2"]) == 2
+    assert "unknown key 'zoom'" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,id,x\n0,0,0\n")
+    assert main(["render", str(bad)]) == 2
+    assert "not a trajectory CSV" in capsys.readouterr().err
