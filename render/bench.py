@@ -16,11 +16,13 @@ import time
 
 
 def crowd(n: int, spacing: float = 1.6, seed: int = 0):
-    """A snapshot of n characters on a grid; every 7th leans and takes a push."""
+    """A snapshot of n characters on a grid, each with its own pose (random joint bends, so
+    forward kinematics runs every frame); every 7th leans and takes a push."""
     import numpy as np
 
     from render.snapshot import Snapshot
     from sim import rotations as rot
+    from sim.skeleton import load_skeleton
 
     side = int(np.ceil(np.sqrt(n)))
     k = np.arange(n)
@@ -33,7 +35,9 @@ def crowd(n: int, spacing: float = 1.6, seed: int = 0):
     force = np.zeros((n, 3))
     force[k % 7 == 3] = [0.0, 0.0, -400.0]
     point = r + [0.0, 0.2, 0.15]
-    return Snapshot(t=0.0, r=r, quat=quat, force=force, point=point,
+    joints = load_skeleton().n_joints
+    bends = rot.exp(rng.normal(0.0, 0.12, (n, joints, 3)))
+    return Snapshot(t=0.0, r=r, quat=quat, force=force, point=point, joint_quats=bends,
                     state=["upright"] * n, behavior=["walk_and_fall"] * n)
 
 
