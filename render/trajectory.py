@@ -9,7 +9,7 @@ so an arrow is drawn exactly while the file says a force acts.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -18,6 +18,7 @@ import numpy as np
 from interact.errors import UserError
 from render.camera import Camera
 from render.snapshot import SceneBuilder, Snapshot
+from sim.state import CharacterState
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 BODY_HEIGHT = 1.5  # m, for framing the camera around characters
@@ -81,6 +82,26 @@ class Trajectory:
                    grid(["theta_x", "theta_y", "theta_z"]), grid(["fx", "fy", "fz"]),
                    grid(["px", "py", "pz"]), names("state", "upright"),
                    names("behavior", ""), source)
+
+    @classmethod
+    def from_states(cls, states: Sequence[CharacterState], force: np.ndarray | None = None,
+                    point: np.ndarray | None = None, source: str = "") -> Trajectory:
+        """From world snapshots taken in time order (``World.state()``), with the external
+        force (T, N, 3) on each character at each and its point, as the CSV would hold."""
+        from sim.state import BEHAVIOR_NAMES, STATE_NAMES
+
+        if not states:
+            raise UserError(f"{source}: no states to render")
+        n = states[0].n
+        zeros = np.zeros((len(states), n, 3))
+        return cls(np.array([s.time for s in states]), np.arange(n),
+                   np.stack([s.r for s in states]), np.stack([s.quat for s in states]),
+                   np.stack([s.rdot for s in states]), np.stack([s.theta for s in states]),
+                   zeros if force is None else np.asarray(force, float),
+                   zeros if point is None else np.asarray(point, float),
+                   np.array([[STATE_NAMES[k] for k in s.state] for s in states], dtype=object),
+                   np.array([[BEHAVIOR_NAMES[k] for k in s.behavior] for s in states],
+                            dtype=object), source)
 
     def snapshot(self, t: float) -> Snapshot:
         """The characters at time ``t`` (clamped to the file's span): positions and

@@ -163,3 +163,37 @@ def test_render_cli(tmp_path, push_csv, capsys):
     bad.write_text("t,id,x\n0,0,0\n")
     assert main(["render", str(bad)]) == 2
     assert "not a trajectory CSV" in capsys.readouterr().err
+
+
+def test_trajectory_from_world_states_matches_the_csv(tmp_path):
+    import io
+
+    from render.trajectory import Trajectory
+    from sim import scenario
+    from sim.config import load_sim_config
+    from sim.impacts import parse_impact
+    from sim.trajectory import TrajectoryWriter, read_trajectory
+    from sim.world import World
+
+    cfg = load_sim_config()
+    world = World(cfg, 2)
+    world.schedule_impact(parse_impact("at=0.05,force=strong,h=1.0,pos=0,dir=0,id=1", cfg, 2))
+    states, forces, points = [], [], []
+    text = io.StringIO()
+    writer = TrajectoryWriter(text)
+
+    def keep(w, s):
+        states.append(s)
+        forces.append(w.applied_force.copy())
+        points.append(w.applied_point.copy())
+        writer.write(s, w.applied_force, w.applied_point)
+
+    scenario.run(world, 0.3, 10, keep)
+    mem = Trajectory.from_states(states, np.stack(forces), np.stack(points))
+    csv = tmp_path / "t.csv"
+    csv.write_text(text.getvalue())
+    disk = Trajectory.from_columns(read_trajectory(csv), str(csv))
+    assert np.allclose(mem.t, disk.t) and (mem.state == disk.state).all()
+    for name in ("r", "quat", "rdot", "theta", "force", "point"):
+        assert np.allclose(getattr(mem, name), getattr(disk, name), rtol=1e-5, atol=1e-5), name
+    assert np.linalg.norm(mem.force[:, 1], axis=1).max() > 0 and not mem.force[:, 0].any()
