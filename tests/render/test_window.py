@@ -125,3 +125,21 @@ def test_press_off_the_body_does_not_poke(display):
         assert not win.poker.active
         win._on_button(win.handle, glfw.MOUSE_BUTTON_LEFT, glfw.RELEASE, 0)
     assert feed.drain() == []
+
+
+def test_run_window_draws_until_the_time_is_up_and_hands_over_events(display):
+    from render.window import run_window
+
+    seen: list[str] = []
+    calls = []
+
+    def latest() -> Snapshot:
+        calls.append(1)
+        if len(calls) == 2:  # the user presses the space bar mid-run
+            win._on_key(win.handle, glfw.KEY_SPACE, 0, glfw.PRESS, 0)
+        return standing()
+
+    with Window(SIZE, camera=Camera(follow=False)) as win:
+        frames = run_window(win, latest, seen.append, fps=30.0, duration=0.3)
+    assert 3 <= frames <= 10 and frames == len(calls)
+    assert seen == ["pause"]
