@@ -252,9 +252,12 @@ class PtyEmulator(Emulator):
             self._master = self._slave = None
 
     def hang_up(self) -> None:
-        """Close the pty: the driver's reads fail and the path no longer opens."""
+        """Close the pty and remove its path, as an unplugged USB adapter: the driver's reads
+        fail and the port no longer opens until :meth:`restart`."""
         self._hung_up.set()
         self._close_pty()
+        if os.path.lexists(self.port):
+            os.unlink(self.port)
         self.streaming = False
         self.injected["hangup"] += 1
 

@@ -84,7 +84,7 @@ def send(emu, pieces: list[bytes], chunk: int | None = None, pause: float = 0.0)
         # datagrams, paced as a device would (a burst beyond the socket buffer is lost)
         for k, p in enumerate(pieces):
             emu.send_chunk(p)
-            if pause or k % 50 == 49:
+            if pause or k % 10 == 9:
                 time.sleep(pause or 0.0005)
     else:
         emu.write_raw(pieces, chunk=chunk, pause=pause)

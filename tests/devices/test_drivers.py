@@ -40,7 +40,8 @@ def expected_counters(kinds):
 def run_script(kit, name, kinds, chunk=None, pause=0.0, seed=1):
     make, query, expect, _faults = kit.PROTOCOLS[name]
     with make(auto_stream=False, seed=seed) as emu:
-        with devices.open(kit.url_for(emu, query), spec=kit.SPEC) as dev:
+        # a queue that holds a whole burst: the test polls only after sending
+        with devices.open(kit.url_for(emu, query), spec=kit.SPEC, queue=100_000) as dev:
             kit.collect(dev, lambda s: False, timeout=0.05)  # anything from the handshake
             base = dict(dev.counters.as_dict())
             i0 = emu.frame_index
