@@ -4,7 +4,7 @@ that fits it when its USB ids are known. Also the source of ``configs/udev/70-in
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 
@@ -136,7 +136,3 @@ def udev_rules() -> str:
             lines.append(f'SUBSYSTEM=="tty", {ids}, TAG+="uaccess", MODE="0660", '
                          'GROUP="dialout"')
     return "\n".join(lines) + "\n"
-
-
-def as_dict(d: KnownDevice) -> dict[str, Any]:
-    return asdict(d)

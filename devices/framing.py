@@ -100,14 +100,6 @@ class FrameDecoder:
         self.counters.frames += good.size
         return frames
 
-    def flush_gap(self) -> None:
-        """Count a pending skipped run now (end of stream)."""
-        if self._tail:
-            self._gap_len += len(self._tail)
-            self._gap_whole = False
-            self._tail = b""
-        self._close_gap()
-
     def _non_overlapping(self, good: np.ndarray) -> np.ndarray:
         """Pick non-overlapping frames, earliest first; but when a good frame overlaps a
         later one and only the later one is followed by another good frame, take the later

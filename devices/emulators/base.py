@@ -201,6 +201,7 @@ class PtyEmulator(Emulator):
         self._slave: int | None = None
         self._lock = threading.Lock()
         self._hung_up = threading.Event()
+        self._hung_at: float | None = None
 
     # --- pty management -----------------------------------------------------------------
     def _make_pty(self) -> None:
@@ -360,7 +361,7 @@ class PtyEmulator(Emulator):
 
     def _maybe_come_back(self) -> bool:
         back = self.faults.hangup_for
-        hung_at = getattr(self, "_hung_at", None)
+        hung_at = self._hung_at
         if back > 0 and hung_at is not None and time.monotonic() - hung_at >= back:
             self._hung_at = None
             self._stream_started = None
