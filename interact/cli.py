@@ -22,6 +22,10 @@ COMMAND_MODULES = (
     "interact.commands.devices",
     "interact.commands.emulate",
     "interact.commands.render",
+    "interact.commands.run",
+    "interact.commands.replay",
+    "interact.commands.export",
+    "interact.commands.plot",
     "interact.commands.bench",
 )
 

@@ -1,0 +1,31 @@
+"""``interact plot FILE [--out PNG]``: forces, tilt and controller state over time."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="plot a recording or trajectory CSV to a PNG",
+                       description=__doc__.splitlines()[0])
+    p.add_argument("file", metavar="FILE", help="FILE.mcap (a recording) or a trajectory CSV")
+    p.add_argument("--out", metavar="PNG", help="default: FILE with .png")
+    p.add_argument("--characters", type=int, default=6, metavar="N",
+                   help="plot at most N characters (default 6)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from interact.errors import UserError
+    from interact.plot import plot, series_from_recording, series_from_trajectory
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    with path.open("rb") as f:
+        is_mcap = f.read(8) == b"\x89MCAP0\r\n"
+    series = series_from_recording(path) if is_mcap else series_from_trajectory(path)
+    out = plot(series, args.out or path.with_suffix(".png"), max(1, args.characters))
+    print(f"wrote {out}")
+    return 0

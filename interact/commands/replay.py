@@ -1,0 +1,162 @@
+"""``interact replay``: a recorded session or a CSV force log, fed into a fresh world."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from interact.commands.run import add_session_arguments, finish, status_printer
+
+DESCRIPTION = """\
+Re-feed recorded device samples at their recorded times into a fresh world, on the
+simulated clock (at real time, --speed X, or --as-fast-as-possible). FILE is an MCAP
+recording of 'interact run' (its config, characters and device routes come from the file;
+the replay reproduces it exactly) or a CSV force log: a header with t and fx,fy,fz, optional
+tx,ty,tz and an application point px,py,pz, in the world frame of 'interact simulate' unless
+--frame/--point-frame say otherwise; each row is held until the next. A row that cannot be
+read is reported with its line number and nothing is replayed."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("replay", help="replay a recording or a CSV force log",
+                       description=DESCRIPTION, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("file", metavar="FILE", help="FILE.mcap (ours) or FILE.csv (a force log)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--speed", type=float, default=1.0, metavar="X",
+                       help="X times real time (default 1)")
+    speed.add_argument("--as-fast-as-possible", action="store_true")
+    p.add_argument("--out", metavar="TRAJ.csv", help="write the trajectory CSV "
+                                                     "(the columns of 'interact simulate')")
+    add_session_arguments(p)
+    csv = p.add_argument_group("CSV force logs")
+    csv.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
+    csv.add_argument("--characters", type=int, default=1, metavar="N")
+    csv.add_argument("--character", type=int, default=0, metavar="I",
+                     help="the character pushed (default 0)")
+    csv.add_argument("--columns", default="", metavar="OURS=THEIRS,...",
+                     help="column names, e.g. t=time,fx=Fx,fy=Fy,fz=Fz")
+    csv.add_argument("--units", default="", metavar="Q=UNIT,...",
+                     help="time=s|ms|us|ns, force=N|kN|mN|lbf|kgf|gf, torque=Nm|Nmm|kNm|lbfin,"
+                          " length=m|cm|mm|in")
+    csv.add_argument("--frame", default="world", choices=("world", "body", "heading"),
+                     help="frame of the force vectors (default world)")
+    csv.add_argument("--point-frame", default="world", choices=("world", "body"),
+                     help="frame of px,py,pz (default world: attached to the body where it "
+                          "is when the row applies)")
+    csv.add_argument("--point", default="", metavar="h=M,pos_deg=D | X,Y,Z",
+                     help="where the force acts when the log has no px,py,pz (default: the "
+                          "centre of mass)")
+    csv.add_argument("--t0", default="file", choices=("file", "first"),
+                     help="'first' shifts time so the first row is at 0")
+    csv.add_argument("--tail", type=float, default=5.0, metavar="S",
+                     help="keep simulating this long after the last row (default 5)")
+    p.set_defaults(func=run)
+
+
+def _route(args: argparse.Namespace):
+    from interact.errors import UserError
+    from interact.replay import parse_pairs
+    from interact.router import Route
+
+    data: dict[str, object] = {"character": args.character, "hold_s": 0.0}
+    if args.point:
+        if "=" in args.point:
+            data.update(parse_pairs(args.point, "--point"))
+        else:
+            data["point"] = args.point
+    try:
+        return Route.from_mapping(data, "--point", args.characters)
+    except UserError as exc:
+        raise UserError(str(exc).replace("--point: character", "--character")) from None
+
+
+def _is_mcap(path: Path) -> bool:
+    try:
+        with path.open("rb") as f:
+            return f.read(8) == b"\x89MCAP0\r\n"
+    except OSError:
+        return False
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from interact.errors import UserError
+    from interact.frontend import display_available, run_windowed
+    from interact.replay import CsvOptions, parse_pairs, plan_from_csv, plan_from_mcap
+    from interact.session import (
+        SessionOptions,
+        ensure_path_writable,
+        load_session_config,
+        run_session,
+    )
+
+    path = Path(args.file)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    if not args.as_fast_as_possible and not (math.isfinite(args.speed) and args.speed > 0):
+        raise UserError(f"--speed {args.speed:g}: must be > 0")
+    if args.duration is not None and not args.duration > 0:
+        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    ensure_path_writable(args.record)
+    if _is_mcap(path):
+        plan = plan_from_mcap(path)
+    else:
+        if args.characters < 1:
+            raise UserError(f"--characters {args.characters}: must be at least 1")
+        cfg, _, _ = load_session_config(args.config)
+        opts = CsvOptions(columns=parse_pairs(args.columns, "--columns"),
+                          units=parse_pairs(args.units, "--units"), frame=args.frame,
+                          point_frame=args.point_frame, route=_route(args), t0=args.t0)
+        plan = plan_from_csv(path, cfg, args.characters, opts, tail_s=args.tail)
+    duration = args.duration if args.duration is not None else plan.default_duration
+    ticks = plan.ticks
+    if args.duration is not None:
+        ticks = round(args.duration / plan.cfg.world.dt)
+    opts = SessionOptions(
+        sim=plan.cfg, n_characters=plan.n_characters, devices=plan.devices, clock="sim",
+        speed=None if args.as_fast_as_possible else args.speed,
+        duration=duration if ticks is None else None, max_ticks=ticks, record=args.record,
+        commands_at=plan.commands_at, trajectory_out=args.out, source=plan.source,
+        argv=sys.argv[1:])
+    if not args.headless and display_available() and not args.as_fast_as_possible:
+        return finish(run_windowed(opts), args.quiet)
+    check = StateCheck(plan.recording) if plan.recording is not None else None
+    result = run_session(opts, on_status=status_printer(args.quiet),
+                         on_sample=check.add if check else None)
+    code = finish(result, args.quiet)
+    if check is not None and not args.quiet and check.compared:
+        print(f"replayed state vs recorded: {check.compared} samples compared, max |dr| "
+              f"{check.max_dr:.3g} m, max |dtheta| {np.degrees(check.max_dtheta):.3g} deg")
+    if args.out and code == 0 and not args.quiet:
+        print(f"wrote {args.out}")
+    return code
+
+
+class StateCheck:
+    """Compares the replay's state with the recording's /characters/state, sample by sample
+    (same simulated time), so a user sees at once whether the replay reproduced it."""
+
+    def __init__(self, recording) -> None:
+        import numpy as np
+
+        self.ref: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        for m in recording.topic("/characters/state"):
+            ch = m["characters"]
+            key = round(m["sim_time"] * 1e6)
+            self.ref[key] = (np.array([c["r"] for c in ch]), np.array([c["theta"] for c in ch]))
+        self.compared = 0
+        self.max_dr = 0.0
+        self.max_dtheta = 0.0
+
+    def add(self, state, _applied) -> None:
+        import numpy as np
+
+        ref = self.ref.get(round(state.time * 1e6))
+        if ref is None:
+            return
+        self.compared += 1
+        self.max_dr = max(self.max_dr, float(np.abs(state.r - ref[0]).max()))
+        self.max_dtheta = max(self.max_dtheta, float(np.abs(state.theta - ref[1]).max()))

@@ -1,0 +1,119 @@
+"""``interact run``: a live session (devices → forces on characters → world), recorded."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+DESCRIPTION = """\
+A live session: device samples become forces on the characters at a fixed step (1 kHz by
+default, [world] dt), paced by the wall clock, optionally recorded to MCAP. A device is a URL
+or a device file, with an optional route after '#': character=I, h=M and pos_deg=DEG (a body
+surface point as for an impact) or point=X,Y,Z (in S_r, m), frame=world|body|heading,
+hold_s=S (how long a sample is held; 0 = until the next), torque=true. Example:
+  interact run --device 'bota:///dev/ttyUSB0#h=1.2&pos_deg=0' --record push.mcap
+The config may add [session] (rate_hz, spin_us, max_catchup, realtime, state_rate_hz,
+flush_ms, max_samples_per_tick) and [[device]] tables (url plus route keys).
+With a display and without --headless the renderer's window opens (drag a character to push
+it; space pauses, R resets, S slows down, Esc stops). Ctrl-C (SIGINT) or SIGTERM ends the
+session and closes the recording cleanly."""
+
+
+def add_session_arguments(p: argparse.ArgumentParser) -> None:
+    """Options ``run`` shares with ``replay``."""
+    p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
+    p.add_argument("--headless", action="store_true", help="no window, even with a display")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--quiet", action="store_true", help="no status line every second")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="a live session with devices (recorded, replayable)",
+                       description=DESCRIPTION, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--config", help="session/simulation config TOML (default: "
+                                    "configs/paper.toml)")
+    p.add_argument("--device", action="append", default=[], metavar="URL",
+                   help="a device URL or file, with an optional '#route' (repeatable)")
+    p.add_argument("--characters", type=int, default=1, metavar="N")
+    p.add_argument("--rate", type=float, metavar="HZ", help="loop rate (sets the step 1/HZ)")
+    p.add_argument("--sim-clock", action="store_true",
+                   help="simulated clock, as fast as possible (mock devices; needs --duration)")
+    p.add_argument("--no-realtime", action="store_true",
+                   help="do not ask for SCHED_FIFO scheduling")
+    p.add_argument("--video", metavar="FILE.mp4", help="with --headless: render the live "
+                                                       "session into this video")
+    add_session_arguments(p)
+    p.set_defaults(func=run)
+
+
+def status_printer(quiet: bool):
+    """One status line per second on stderr."""
+    if quiet:
+        return None
+
+    def show(s: dict[str, Any]) -> None:
+        devs = "  ".join(f"[{d['index']}] {d['rate_hz']:.0f} Hz"
+                         f"{'' if d['connected'] else ' DISCONNECTED'}" for d in s["devices"])
+        print(f"t {s['t']:7.1f} s  loop {s['rate_hz']:6.1f} Hz  late p99 "
+              f"{s['lateness_us']['p99']:5.0f} us  overruns {s['overruns']}  {devs}",
+              file=sys.stderr, flush=True)
+
+    return show
+
+
+def finish(result, quiet: bool) -> int:
+    """Print the summary; a recording that failed is an error (exit 2)."""
+    if result is None:
+        print("interact: error: the session ended without a result", file=sys.stderr)
+        return 2
+    if not quiet:
+        for line in result.lines():
+            print(line)
+    if result.error:
+        print(f"interact: error: {result.error}; the session stopped and kept what it had",
+              file=sys.stderr)
+        return 2
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from interact.errors import UserError
+    from interact.frontend import display_available, run_video, run_windowed
+    from interact.session import (
+        SessionOptions,
+        device_entries,
+        ensure_path_writable,
+        load_session_config,
+        loop_settings,
+        run_session,
+        with_rate,
+    )
+
+    if args.characters < 1:
+        raise UserError(f"--characters {args.characters}: must be at least 1")
+    if args.duration is not None and not args.duration > 0:
+        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    if args.sim_clock and args.duration is None:
+        raise UserError("--sim-clock runs as fast as possible: give --duration")
+    if args.video and not args.headless:
+        raise UserError("--video renders headless: add --headless")
+    cfg, sess, tables = load_session_config(args.config)
+    loop, rec, rate = loop_settings(sess)
+    cfg = with_rate(cfg, args.rate or rate)
+    if args.no_realtime:
+        loop = replace(loop, realtime=False)
+    ensure_path_writable(args.record)
+    opts = SessionOptions(
+        sim=cfg, n_characters=args.characters,
+        devices=device_entries(args.device, tables, args.characters),
+        clock="sim" if args.sim_clock else "wall", speed=None if args.sim_clock else 1.0,
+        duration=args.duration, record=args.record, loop=loop, rec=rec,
+        source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:])
+    if args.video:
+        return finish(run_video(opts, args.video), args.quiet)
+    if not args.headless and display_available() and not args.sim_clock:
+        return finish(run_windowed(opts), args.quiet)
+    return finish(run_session(opts, on_status=status_printer(args.quiet)), args.quiet)

@@ -1,0 +1,181 @@
+"""Pacing the fixed-step loop on ``time.perf_counter_ns``, and measuring how well it keeps time.
+
+Tick k is due at ``t0 + k * period``. :meth:`Pacer.wait` sleeps until ``spin`` before the
+due time, then spins on the clock (``time.sleep`` alone wakes 50–1000 µs late). The process
+asks for a timer slack of 1 ns and, where allowed, SCHED_FIFO (:func:`realtime_setup`).
+
+Overrun policy: a tick that starts late is run at once, and so are the ticks that fell due
+meanwhile (catch-up, back to back, no sleeping), up to ``max_catchup`` of them; if the loop
+is further behind than that, the excess ticks are dropped: the schedule jumps forward, the
+simulation skips that time (it runs slower than the wall clock), and the drop is counted and
+reported as an ``overrun`` event. Lateness (start − due) is measured for every tick that
+runs, catch-up ticks included.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import gc
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+PR_SET_TIMERSLACK = 29
+DEFAULT_SPIN_US = 200.0
+DEFAULT_MAX_CATCHUP = 10
+RING = 1 << 17  # ticks of lateness/period kept for percentiles (131 s at 1 kHz)
+
+
+class Realtime:
+    """Tune this process for the loop while in the ``with`` block, then put things back.
+
+    Timer slack 1 ns (sleeps end on time), a GIL switch interval of 0.1 ms (a thread holding
+    the GIL yields it quickly), ``gc.freeze()`` (what exists is never scanned again) and, if
+    ``fifo`` and allowed (root, CAP_SYS_NICE or an rtprio limit), SCHED_FIFO for the calling
+    thread. Enter it *before* opening devices: their reader threads inherit the policy, so a
+    reader holding the GIL is not preempted by other programs while the loop waits for it.
+    """
+
+    def __init__(self, fifo: bool = True, priority: int = 10) -> None:
+        self.fifo = fifo
+        self.priority = priority
+        self.got = "normal"
+        self._old_policy: tuple[int, os.sched_param] | None = None
+        self._old_switch = sys.getswitchinterval()
+
+    def __enter__(self) -> Realtime:
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+        sys.setswitchinterval(1e-4)
+        gc.freeze()
+        if self.fifo and hasattr(os, "sched_setscheduler"):
+            try:
+                old = (os.sched_getscheduler(0), os.sched_getparam(0))
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+                self._old_policy = old
+                self.got = f"SCHED_FIFO {self.priority}"
+            except OSError:
+                pass
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old_policy is not None:
+            try:
+                os.sched_setscheduler(0, *self._old_policy)
+            except OSError:
+                pass
+            self._old_policy = None
+        sys.setswitchinterval(self._old_switch)
+        gc.unfreeze()
+
+
+@dataclass
+class TickTime:
+    start_ns: int  # when the tick began (perf_counter_ns)
+    lateness_ns: int  # start - due
+    dropped: int  # ticks dropped just before this one (overrun)
+
+
+class LoopStats:
+    """Lateness and period of every tick (a ring for percentiles, exact counters)."""
+
+    def __init__(self, period_ns: int, ring: int = RING) -> None:
+        self.period_ns = period_ns
+        self.lateness = np.zeros(ring, np.int64)
+        self.period = np.zeros(ring, np.int64)
+        self.ticks = 0
+        self.overruns_1ms = 0  # ticks that started more than 1 ms late
+        self.dropped = 0  # ticks skipped by the overrun policy
+        self.overrun_events = 0
+        self.max_lateness_ns = 0
+        self.max_period_ns = 0
+        self._last_start: int | None = None
+        self._rate_mark: tuple[int, int] | None = None  # (ticks, ns) at the last rate reading
+        self.rate_hz = 0.0
+
+    def record(self, tick: TickTime) -> None:
+        k = self.ticks % len(self.lateness)
+        self.lateness[k] = tick.lateness_ns
+        if self._last_start is not None:
+            p = tick.start_ns - self._last_start
+            self.period[k] = p
+            self.max_period_ns = max(self.max_period_ns, p)
+        else:
+            self.period[k] = -1
+        self._last_start = tick.start_ns
+        self.ticks += 1
+        if tick.lateness_ns > 1_000_000:
+            self.overruns_1ms += 1
+        if tick.dropped:
+            self.dropped += tick.dropped
+            self.overrun_events += 1
+        self.max_lateness_ns = max(self.max_lateness_ns, tick.lateness_ns)
+
+    def update_rate(self, now_ns: int) -> float:
+        """The frequency counter: ticks per second since the previous call."""
+        if self._rate_mark is not None and now_ns > self._rate_mark[1]:
+            self.rate_hz = (self.ticks - self._rate_mark[0]) * 1e9 / (now_ns - self._rate_mark[1])
+        self._rate_mark = (self.ticks, now_ns)
+        return self.rate_hz
+
+    def summary(self) -> dict:
+        """Percentiles in µs over the ticks kept, plus the exact counters."""
+        n = min(self.ticks, len(self.lateness))
+        late = self.lateness[:n] / 1e3
+        per = self.period[:n]
+        per = per[per >= 0] / 1e3
+
+        def pct(a: np.ndarray, q: float) -> float:
+            return round(float(np.percentile(a, q)), 1) if len(a) else 0.0
+
+        return {
+            "ticks": self.ticks,
+            "rate_hz": round(self.rate_hz, 1),
+            "period_us": {"p50": pct(per, 50), "p99": pct(per, 99),
+                          "max": round(self.max_period_ns / 1e3, 1)},
+            "lateness_us": {"p50": pct(late, 50), "p99": pct(late, 99),
+                            "max": round(self.max_lateness_ns / 1e3, 1)},
+            "overruns": self.overruns_1ms,
+            "dropped": self.dropped,
+            "overrun_events": self.overrun_events,
+        }
+
+
+class Pacer:
+    """Fixed-period ticks on ``perf_counter_ns``: sleep, then spin; bounded catch-up."""
+
+    def __init__(self, period_ns: int, *, spin_us: float = DEFAULT_SPIN_US,
+                 max_catchup: int = DEFAULT_MAX_CATCHUP) -> None:
+        if period_ns <= 0:
+            raise ValueError("period must be > 0")
+        self.period_ns = int(period_ns)
+        self.spin_ns = int(spin_us * 1e3)
+        self.max_catchup = int(max_catchup)
+        self.next_ns = 0
+
+    def start(self, now_ns: int | None = None) -> int:
+        self.next_ns = time.perf_counter_ns() if now_ns is None else now_ns
+        return self.next_ns
+
+    def wait(self) -> TickTime:
+        """Block until the next tick is due; apply the overrun policy; schedule the next."""
+        clock = time.perf_counter_ns
+        due = self.next_ns
+        now = clock()
+        if due - now > self.spin_ns:
+            time.sleep((due - now - self.spin_ns) * 1e-9)
+            now = clock()
+        while now < due:
+            now = clock()
+        behind = (now - due) // self.period_ns  # ticks (after this one) already due
+        dropped = 0
+        if behind > self.max_catchup:
+            dropped = int(behind - self.max_catchup)
+            due += dropped * self.period_ns
+        self.next_ns = due + self.period_ns
+        return TickTime(start_ns=now, lateness_ns=now - due, dropped=dropped)

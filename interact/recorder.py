@@ -1,0 +1,280 @@
+"""Session recordings in MCAP: what the devices sent, what acted on the characters, and how
+they moved, with a JSON schema per channel (Foxglove and PlotJuggler read them as they are).
+
+Channels (message encoding ``json``, schema encoding ``jsonschema``):
+
+``/devices/<i>/samples``  every decoded sample of device i (see ``SAMPLE_SCHEMA``): both
+                          timestamps (``t_arrival_ns`` on the loop's clock, ``t_device``),
+                          the tick that consumed it, validity, vectors, extras
+``/forces/applied``       per tick while anything acts: each route's world force and point,
+                          and each character's total (force, point, residual couple)
+``/forces/feedback``      force commands sent to handles
+``/characters/state``     R = (r, θ, ṙ, θ̇), orientation, controller state and behaviour of
+                          every character, at ``state_rate_hz``
+``/session/events``       started, connected, disconnected, reconnected, error, overrun,
+                          command (pause, resume, reset), stopped
+``/session/loop``         once a second: loop rate, period and lateness, device counters
+
+Times: each message's log time is the Unix time of the tick it belongs to; a sample's
+publish time is the Unix time it arrived. Inside the JSON, ``t`` is seconds since the
+session started (``tick`` is the loop tick, the key that replay uses).
+
+Metadata ``interact.session`` holds the format version, the config TOML as read, versions,
+the devices and their routes; ``interact.end`` (written on a clean close) the totals.
+
+Chunks are closed and flushed every ``flush_ms`` (50 ms by default), so a session killed
+with SIGKILL loses at most that much; :func:`read_recording` reads such a file up to its last
+complete chunk. A write error (full disk) stops recording and is reported by ``error``.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from interact.errors import UserError
+
+FORMAT = "interact-session/1"
+PROFILE = "interact"
+
+_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+_VEC4 = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
+_T = {"type": "number", "description": "seconds since the session started"}
+_TICK = {"type": "integer", "description": "loop tick"}
+
+
+def _schema(title: str, props: dict[str, Any], required: list[str]) -> dict[str, Any]:
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
+            "type": "object", "properties": props, "required": required}
+
+
+SAMPLE_SCHEMA = _schema("interact.DeviceSample", {
+    "t": {"type": "number", "description": "arrival, seconds since the session started"},
+    "t_arrival_ns": {"type": "integer", "description": "arrival on the loop clock, ns since "
+                                                       "the session started"},
+    "t_device": {"type": ["number", "null"], "description": "the device's own timestamp (s)"},
+    "tick": _TICK, "t_loop": {"type": "number", "description": "time of the consuming tick"},
+    "seq": {"type": "integer"}, "valid": {"type": "boolean"},
+    "kind": {"type": "string", "enum": ["force", "pose", "handle"]},
+    "force": _VEC3, "torque": _VEC3, "position": _VEC3, "orientation": _VEC4,
+    "velocity": _VEC3, "angular_velocity": _VEC3, "force_command": _VEC3,
+    "buttons": {"type": "integer"},
+    "extras": {"type": "object", "description": "driver extras: status, invalid reason, raw "
+                                                "values, routing hints (character, point_body)"},
+}, ["t", "t_arrival_ns", "tick", "valid", "kind"])
+
+APPLIED_SCHEMA = _schema("interact.AppliedForces", {
+    "t": _T, "tick": _TICK,
+    "routes": {"type": "array", "items": {"type": "object", "properties": {
+        "device": {"type": "integer"}, "character": {"type": "integer"},
+        "force": _VEC3, "point": _VEC3}}},
+    "characters": {"type": "array", "items": {"type": "object", "properties": {
+        "id": {"type": "integer"}, "force": _VEC3, "point": _VEC3, "torque": _VEC3}}},
+}, ["t", "tick", "routes", "characters"])
+
+FEEDBACK_SCHEMA = _schema("interact.FeedbackForce", {
+    "t": _T, "tick": _TICK, "device": {"type": "integer"},
+    "force": {**_VEC3, "description": "N, in the device's mount target frame"},
+}, ["t", "tick", "device", "force"])
+
+STATE_SCHEMA = _schema("interact.CharacterStates", {
+    "t": _T, "tick": _TICK, "sim_time": {"type": "number"},
+    "characters": {"type": "array", "items": {"type": "object", "properties": {
+        "id": {"type": "integer"}, "r": _VEC3, "rdot": _VEC3, "theta": _VEC3,
+        "theta_dot": _VEC3, "quat": _VEC4, "state": {"type": "string"},
+        "behavior": {"type": "string"}}}},
+}, ["t", "tick", "characters"])
+
+EVENT_SCHEMA = _schema("interact.SessionEvent", {
+    "t": _T, "tick": _TICK, "kind": {"type": "string"},
+    "device": {"type": ["integer", "null"]}, "message": {"type": "string"},
+}, ["t", "tick", "kind"])
+
+LOOP_SCHEMA = _schema("interact.LoopStatus", {
+    "t": _T, "tick": _TICK, "rate_hz": {"type": "number"},
+    "period_us": {"type": "object"}, "lateness_us": {"type": "object"},
+    "overruns": {"type": "integer"}, "dropped": {"type": "integer"},
+    "devices": {"type": "array"},
+}, ["t", "tick"])
+
+_dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+@dataclass
+class Recorder:
+    """Writes one session to ``path``; every method is cheap enough for the loop."""
+
+    path: Path
+    device_names: list[str]
+    t0_unix_ns: int
+    flush_ms: float = 50.0
+    error: str | None = None
+    _writer: Writer | None = field(default=None, repr=False)
+    _f: Any = field(default=None, repr=False)
+    _ch: dict[str, int] = field(default_factory=dict, repr=False)
+    _last_flush: float = 0.0
+    messages: int = 0
+
+    @classmethod
+    def open(cls, path: str | Path, metadata: dict[str, str], device_names: list[str],
+             t0_unix_ns: int, flush_ms: float = 50.0) -> Recorder:
+        """Create the file; an unwritable path is a one-line UserError here, at the start."""
+        p = Path(path)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+            f = p.open("wb")
+        except OSError as exc:
+            raise UserError(f"--record {p}: cannot write: {exc.strerror or exc}") from None
+        rec = cls(p, list(device_names), t0_unix_ns, flush_ms)
+        rec._f = f
+        rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        rec._guard(rec._start, metadata)
+        return rec
+
+    def _start(self, metadata: dict[str, str]) -> None:
+        w = self._writer
+        assert w is not None
+        w.start(profile=PROFILE, library="interact")
+        w.add_metadata("interact.session", metadata)
+
+        def channel(topic: str, schema: dict[str, Any], meta: dict[str, str] | None = None):
+            sid = w.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+            self._ch[topic] = w.register_channel(topic, "json", sid, meta or {})
+
+        for i, name in enumerate(self.device_names):
+            channel(f"/devices/{i}/samples", SAMPLE_SCHEMA, {"device": name})
+        channel("/forces/applied", APPLIED_SCHEMA)
+        channel("/forces/feedback", FEEDBACK_SCHEMA)
+        channel("/characters/state", STATE_SCHEMA)
+        channel("/session/events", EVENT_SCHEMA)
+        channel("/session/loop", LOOP_SCHEMA)
+        w.flush()
+        self._last_flush = time.perf_counter()
+
+    def _guard(self, fn, *args) -> None:
+        if self.error is not None:
+            return
+        try:
+            fn(*args)
+        except OSError as exc:
+            self.error = f"recording to {self.path} failed: {exc.strerror or exc}"
+
+    # -- the loop's calls ---------------------------------------------------------------
+    def write(self, topic: str, t_ns: int, obj: dict[str, Any],
+              publish_ns: int | None = None) -> None:
+        """One message; ``t_ns`` (and ``publish_ns``) in ns since the session started."""
+        if self.error is not None or self._writer is None:
+            return
+        data = _dumps(obj).encode()
+        log = self.t0_unix_ns + t_ns
+        pub = log if publish_ns is None else self.t0_unix_ns + publish_ns
+        self.messages += 1
+        self._guard(self._writer.add_message, self._ch[topic], log, data, pub)
+
+    def maybe_flush(self) -> None:
+        """Close the chunk and flush the file when ``flush_ms`` has passed."""
+        now = time.perf_counter()
+        if now - self._last_flush >= self.flush_ms * 1e-3 and self._writer is not None:
+            self._last_flush = now
+            self._guard(self._writer.flush)
+
+    def close(self, end: dict[str, str] | None = None) -> None:
+        """Write the summary (and ``end`` metadata) and close; safe after an error."""
+        w, self._writer = self._writer, None
+        if w is not None and self.error is None:
+            if end:
+                self._guard(w.add_metadata, "interact.end", end)
+            self._guard(w.finish)
+        if self._f is not None:
+            try:
+                self._f.close()
+            except OSError as exc:
+                if self.error is None:
+                    self.error = f"recording to {self.path} failed: {exc.strerror or exc}"
+            self._f = None
+
+
+# -- reading ------------------------------------------------------------------------------
+@dataclass
+class Recording:
+    """A recording read back: metadata, and the decoded messages of every channel."""
+
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    channels: dict[str, dict[str, str]]  # topic -> channel metadata
+    messages: dict[str, list[tuple[int, int, dict[str, Any]]]]  # topic -> (log, publish, obj)
+    truncated: bool
+    end_log_ns: int | None  # log time of the last message read
+
+    @property
+    def session(self) -> dict[str, str]:
+        return self.metadata.get("interact.session", {})
+
+    def topic(self, name: str) -> list[dict[str, Any]]:
+        return [m[2] for m in self.messages.get(name, [])]
+
+
+def iter_records(path: str | Path) -> Iterator[tuple[Any, bool]]:
+    """(record, False) for every record, then (None, True) if the file ended mid-record."""
+    p = Path(path)
+    try:
+        f = p.open("rb")
+    except OSError as exc:
+        raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    with f:
+        try:
+            for rec in StreamReader(f, skip_magic=False).records:
+                yield rec, False
+        except (McapError, struct.error, EOFError) as exc:
+            if type(exc).__name__ == "InvalidMagic":
+                raise UserError(f"{p}: not an MCAP file") from None
+            yield None, True
+
+
+def read_recording(path: str | Path, topics: set[str] | None = None) -> Recording:
+    """Read a recording, also one cut short by SIGKILL or a full disk (``truncated``)."""
+    p = Path(path)
+    schemas: dict[int, Schema] = {}
+    chans: dict[int, Channel] = {}
+    meta: dict[str, dict[str, str]] = {}
+    msgs: dict[str, list[tuple[int, int, dict[str, Any]]]] = {}
+    truncated = False
+    last: int | None = None
+    finished = False
+    for rec, cut in iter_records(p):
+        if cut:
+            truncated = not finished
+            break
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
+            chans[rec.id] = rec
+            msgs.setdefault(rec.topic, [])
+        elif isinstance(rec, Metadata):
+            meta[rec.name] = dict(rec.metadata)
+        elif isinstance(rec, Message):
+            ch = chans.get(rec.channel_id)
+            if ch is None or (topics is not None and ch.topic not in topics):
+                continue
+            try:
+                obj = json.loads(rec.data)
+            except ValueError:
+                continue
+            msgs[ch.topic].append((rec.log_time, rec.publish_time, obj))
+            last = rec.log_time if last is None else max(last, rec.log_time)
+        elif type(rec).__name__ == "DataEnd":
+            finished = True
+    if "interact.session" not in meta:
+        raise UserError(f"{p}: not an interact recording (no interact.session metadata)")
+    channels = {c.topic: dict(c.metadata) for c in chans.values()}
+    return Recording(p, meta, channels, msgs, truncated, last)

@@ -1,0 +1,862 @@
+"""A session: devices → router → world, at a fixed step, recorded; live or on a simulated clock.
+
+One :class:`Session` runs the loop in the calling process (``interact run --headless``,
+replay, tests, benchmarks); :class:`SessionProcess` runs the same session in a child process
+and shows it to the parent through a shared-memory :class:`~interact.snapshot.SnapshotBuffer`
+and a command queue, so that a window (or anything Python-heavy) in the parent never holds
+the loop's GIL.
+
+Each loop *tick*: poll every device (everything that arrived, never blocking), record the
+samples, hand them to the router (sample-and-hold), apply the forces, step the world once
+(``[world] dt``), record what acted and, at ``state_rate_hz``, the characters' state. Ticks
+are numbered without gaps; a tick is the unit that replay keys on, so a replay feeds each
+recorded sample to the tick that consumed it live and reproduces the session exactly.
+
+Clocks: ``clock="wall"`` stamps samples with ``time.perf_counter_ns`` and paces the ticks in
+real time (see interact.loop for the overrun policy); ``clock="sim"`` moves a
+:class:`devices.SimClock` by one ``dt`` per tick (mock and replay devices generate their
+samples from it, deterministically), either as fast as possible (``speed=None``) or paced at
+``speed`` times real time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import platform
+import queue as queue_mod
+import signal
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import devices
+from devices.base import Device, DeviceInfo
+from devices.errors import DeviceError
+from devices.samples import Sample
+from interact import __version__
+from interact.configfile import Section, load_toml, parse_toml_text, resolve_config
+from interact.errors import ConfigError, UserError
+from interact.loop import DEFAULT_MAX_CATCHUP, DEFAULT_SPIN_US, LoopStats, Pacer, Realtime
+from interact.recorder import FORMAT, Recorder
+from interact.router import Applied, Route, Router, split_fragment
+from sim.config import DEFAULT_CONFIG, SimConfig, config_from_section
+from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
+from sim.world import World
+
+SESSION_TABLES = ("session", "device")
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    spin_us: float = DEFAULT_SPIN_US  # spin this long before each tick (after sleeping)
+    max_catchup: int = DEFAULT_MAX_CATCHUP  # late ticks run back to back, then dropped
+    realtime: bool = True  # ask for SCHED_FIFO (wall clock only; falls back quietly)
+    snapshot_every: int = 4  # ticks between shared-memory snapshots
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    state_rate_hz: float = 100.0  # /characters/state messages per simulated second
+    flush_ms: float = 50.0  # chunk length: what SIGKILL can lose at most
+    max_samples_per_tick: int = 50  # per device; beyond it samples are counted, not written
+
+
+@dataclass(frozen=True)
+class DeviceEntry:
+    """A device of the session: a URL (or device file) and its route; ``feed`` replaces
+    opening the URL (replay)."""
+
+    url: str
+    route: Route = field(default_factory=Route)
+    feed: Any = None  # a callable(clock) -> Device, used instead of devices.create(url)
+
+
+@dataclass
+class SessionOptions:
+    sim: SimConfig
+    n_characters: int = 1
+    devices: list[DeviceEntry] = field(default_factory=list)
+    clock: str = "wall"  # "wall" or "sim"
+    speed: float | None = 1.0  # sim clock: pace at this multiple of real time; None = AFAP
+    duration: float | None = None  # s (wall for the wall clock, simulated otherwise)
+    max_ticks: int | None = None
+    record: str | None = None
+    loop: LoopSettings = field(default_factory=LoopSettings)
+    rec: RecordSettings = field(default_factory=RecordSettings)
+    commands_at: list[tuple[int, str]] = field(default_factory=list)  # replayed commands
+    trajectory_out: str | None = None  # the trajectory CSV of sim/trajectory.py
+    trajectory_rate_hz: float = 100.0
+    source: str = "live"
+    argv: list[str] = field(default_factory=list)
+
+
+@dataclass
+class SessionResult:
+    ticks: int
+    steps: int
+    sim_time: float
+    wall_s: float
+    stop_reason: str
+    loop: dict[str, Any]
+    devices: list[dict[str, Any]]
+    record: str | None
+    record_messages: int
+    error: str | None = None
+
+    def lines(self) -> list[str]:
+        lp = self.loop
+        out = [f"{self.ticks} ticks ({self.steps} steps, {self.sim_time:.3f} s simulated) in "
+               f"{self.wall_s:.2f} s; stopped: {self.stop_reason}"]
+        if lp.get("ticks"):
+            out.append(f"loop: period p50 {lp['period_us']['p50']:.0f} us, p99 "
+                       f"{lp['period_us']['p99']:.0f} us, max {lp['period_us']['max']:.0f} us;"
+                       f" lateness p99 {lp['lateness_us']['p99']:.0f} us; overruns > 1 ms: "
+                       f"{lp['overruns']}; dropped ticks: {lp['dropped']}")
+        for d in self.devices:
+            out.append(f"device {d['index']} {d['name']}: {d['samples']} samples, "
+                       f"{d['invalid']} invalid, {d['dropped']} dropped, {d['not_recorded']}"
+                       f" not recorded, {d['disconnects']} disconnects, {d['reconnects']} "
+                       f"reconnects, applied {d['applied']}")
+        if self.record:
+            out.append(f"recorded {self.record_messages} messages to {self.record}")
+        return out
+
+
+# -- configuration ----------------------------------------------------------------------------
+def split_session_config(root: Section) -> tuple[Section, Section, list[Section]]:
+    """(simulation part, [session] table, [[device]] tables) of a config file's root."""
+    sim_data = {k: v for k, v in root.data.items() if k not in SESSION_TABLES}
+    sim_root = Section(sim_data, root.origin, "")
+    return sim_root, root.table("session"), root.tables("device")
+
+
+def load_session_config(path: str | None, text: str | None = None,
+                        origin: str = "") -> tuple[SimConfig, Section, list[Section]]:
+    """The simulation config plus the session's own tables, from a file or embedded text.
+
+    A session config is a simulation config (configs/paper.toml by default) that may also
+    hold ``[session]`` (loop and recording settings) and ``[[device]]`` tables (``url`` and
+    route keys); the whole text is kept so recordings embed it."""
+    if text is None:
+        p = resolve_config(path, DEFAULT_CONFIG)
+        root = load_toml(p)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{p}: cannot read: {exc}") from None
+        origin = str(p)
+    else:
+        root = parse_toml_text(text, origin)
+    sim_root, sess, devs = split_session_config(root)
+    cfg = replace(config_from_section(sim_root), source=origin, text=text)
+    return cfg, sess, devs
+
+
+def loop_settings(sess: Section) -> tuple[LoopSettings, RecordSettings, float | None]:
+    """Read ``[session]``: loop and recording settings, and ``rate_hz`` (None = 1 / dt)."""
+    d, r = LoopSettings(), RecordSettings()
+    rate = sess.float("rate_hz", 0.0, min=0.0, max=100_000.0) or None
+    loop = LoopSettings(
+        spin_us=sess.float("spin_us", d.spin_us, min=0.0, max=10_000.0),
+        max_catchup=sess.int("max_catchup", d.max_catchup, min=0, max=10_000),
+        realtime=sess.bool("realtime", d.realtime),
+        snapshot_every=sess.int("snapshot_every", d.snapshot_every, min=1),
+    )
+    rec = RecordSettings(
+        state_rate_hz=sess.float("state_rate_hz", r.state_rate_hz, min=0.1, max=100_000.0),
+        flush_ms=sess.float("flush_ms", r.flush_ms, min=1.0, max=10_000.0),
+        max_samples_per_tick=sess.int("max_samples_per_tick", r.max_samples_per_tick, min=1),
+    )
+    sess.check_unknown()
+    return loop, rec, rate
+
+
+def device_entries(urls: Sequence[str], tables: Sequence[Section],
+                   n_characters: int) -> list[DeviceEntry]:
+    """Devices from ``[[device]]`` tables, then from ``--device URL#route`` arguments."""
+    out = []
+    for t in tables:
+        url = t.str("url")
+        route = Route.from_mapping({k: v for k, v in t.data.items() if k != "url"},
+                                   t.where(), n_characters)
+        out.append(DeviceEntry(url, route))
+    for given in urls:
+        url, frag = split_fragment(given)
+        out.append(DeviceEntry(url, Route.from_mapping(frag, f"--device {given!r}",
+                                                       n_characters)))
+    return out
+
+
+def with_rate(cfg: SimConfig, rate_hz: float | None) -> SimConfig:
+    """The loop runs one world step per tick: a rate sets the step to 1 / rate."""
+    if rate_hz is None:
+        return cfg
+    dt = 1.0 / rate_hz
+    if not 1e-5 <= dt <= 0.02:
+        raise UserError(f"rate {rate_hz:g} Hz: the step 1/rate must be 1e-05 to 0.02 s")
+    return replace(cfg, world=replace(cfg.world, dt=dt))
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return v
+
+
+def sample_json(s: Sample, tick: int, t_loop: float, t0_ns: int = 0) -> dict[str, Any]:
+    """A sample as recorded: arrival relative to the session start ``t0_ns``."""
+    rel = s.t_arrival_ns - t0_ns
+    d: dict[str, Any] = {"t": rel * 1e-9, "t_arrival_ns": rel,
+                         "t_device": s.t_device, "tick": tick, "t_loop": t_loop,
+                         "seq": s.seq, "valid": s.valid, "kind": s.kind}
+    for k in s.VECTORS:
+        v = getattr(s, k).tolist()  # finite: invalid samples carry zeros
+        d[k] = v
+    if hasattr(s, "buttons"):
+        d["buttons"] = s.buttons
+    if s.extras:
+        ex = s.extras
+        flat = all(type(v) in _PLAIN for v in ex.values()) and all(
+            math.isfinite(v) for v in ex.values() if type(v) is float)
+        d["extras"] = ex if flat else _jsonable(ex)
+    return d
+
+
+_PLAIN = (int, float, str, bool, type(None))
+
+
+def state_json(s: CharacterState, tick: int, t: float) -> dict[str, Any]:
+    r, v, th, thd, q = (a.tolist() for a in (s.r, s.rdot, s.theta, s.theta_dot, s.quat))
+    st, b = s.state.tolist(), s.behavior.tolist()
+    return {"t": t, "tick": tick, "sim_time": s.time, "characters": [
+        {"id": i, "r": r[i], "rdot": v[i], "theta": th[i], "theta_dot": thd[i], "quat": q[i],
+         "state": STATE_NAMES[st[i]], "behavior": BEHAVIOR_NAMES[b[i]]} for i in range(s.n)]}
+
+
+def applied_json(a: Applied, tick: int, t: float) -> dict[str, Any]:
+    act = np.flatnonzero(a.route_active).tolist()
+    rf, rp = a.route_force.tolist(), a.route_point.tolist()
+    chars = np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist()
+    f, p, tq = a.force.tolist(), a.point.tolist(), a.torque.tolist()
+    return {"t": t, "tick": tick,
+            "routes": [{"device": i, "character": int(a.route_character[i]), "force": rf[i],
+                        "point": rp[i]} for i in act],
+            "characters": [{"id": c, "force": f[c], "point": p[c], "torque": tq[c]}
+                           for c in chars]}
+
+
+def versions() -> dict[str, str]:
+    import mcap
+    import mujoco
+
+    return {"interact": __version__, "mujoco": mujoco.__version__, "numpy": np.__version__,
+            "mcap": getattr(mcap, "__version__", "?"), "python": platform.python_version(),
+            "platform": platform.platform()}
+
+
+# -- the session ----------------------------------------------------------------------------
+class Session:
+    """The loop, in the calling process. See the module docstring."""
+
+    def __init__(self, opts: SessionOptions, *, snapshot: Any = None, commands: Any = None,
+                 on_sample: Callable[[CharacterState, Applied | None], None] | None = None,
+                 on_status: Callable[[dict[str, Any]], None] | None = None,
+                 on_tick: Callable[[Session], None] | None = None) -> None:
+        """``on_sample`` sees the state at the trajectory rate (and at the start);
+        ``on_status`` the loop status once a second; ``on_tick`` the session each tick."""
+        if opts.clock not in ("wall", "sim"):
+            raise ValueError("clock must be 'wall' or 'sim'")
+        if opts.clock == "wall" and opts.speed != 1.0:
+            raise UserError("the wall clock runs at real time only (use the simulated clock "
+                            "for other speeds)")
+        self.opts = opts
+        self.cfg = opts.sim
+        self.snapshot = snapshot
+        self.commands = commands
+        self.on_sample = on_sample
+        self.trajectory: Any = None
+        self.trajectory_every = max(1, round(1.0 / (opts.trajectory_rate_hz * opts.sim.world.dt)))
+        self.on_status = on_status
+        self.on_tick = on_tick
+        self.dt = opts.sim.world.dt
+        self.dt_ns = round(self.dt * 1e9)
+        self.world = World(opts.sim, opts.n_characters)
+        self.clock: Any = devices.SimClock(0) if opts.clock == "sim" else devices.WallClock()
+        self.devices: list[Device | None] = []
+        self.names: list[str] = []
+        self.tick = 0
+        self.steps = 0
+        self.paused = False
+        self.stop_reason = ""
+        self._stop = threading.Event()
+        self.stats = LoopStats(round(self.dt * 1e9 / (opts.speed or 1.0)))
+        self.not_recorded: list[int] = []
+        self._down_since: list[float | None] = []
+        self._rate_marks: list[int] = []
+        self.device_rate = np.zeros(0)
+        self.recorder: Recorder | None = None
+        self.t0_ns = 0
+        self.applied: Applied | None = None
+        self._pacer: Pacer | None = None
+        paced = opts.clock == "wall" or opts.speed is not None
+        self.realtime = Realtime(fifo=opts.clock == "wall" and opts.loop.realtime) \
+            if paced else None
+        self.scheduling = "none"
+        if self.realtime is not None:  # before the devices: their threads inherit it
+            self.scheduling = self.realtime.__enter__().got
+        try:
+            self._open_devices()
+        except BaseException:
+            self._leave_realtime()
+            raise
+        self.router = Router(opts.sim.character, opts.n_characters,
+                             [e.route for e in opts.devices], self._default_frames())
+        self._commands_at = sorted(opts.commands_at)
+
+    # -- set-up -------------------------------------------------------------------------
+    def _open_devices(self) -> None:
+        try:
+            for e in self.opts.devices:
+                if e.feed is not None:
+                    dev = e.feed(self.clock)
+                else:
+                    dev = devices.create(e.url, clock=self.clock)
+                if self.clock.simulated and dev._uses_thread():
+                    raise UserError(f"{e.url}: reads real hardware on its own thread; it "
+                                    "needs the wall clock (drop --sim-clock)")
+                if dev.kind != "force":
+                    raise UserError(
+                        f"{e.url}: a {dev.kind} device acts through a proxy body (virtual "
+                        "coupling, sim/coupling.py of the haptic-handle issue), which this "
+                        "build does not have yet; only force devices can be routed")
+                dev.open()
+                self.devices.append(dev)
+                self.names.append(dev.name)
+        except BaseException:
+            self._close_devices()
+            raise
+        n = len(self.devices)
+        self.not_recorded = [0] * n
+        self._down_since = [None] * n
+        self._rate_marks = [0] * n
+        self.device_rate = np.zeros(n)
+
+    def _default_frames(self) -> list[str]:
+        out = []
+        for dev in self.devices:
+            target = dev.calibration.target if dev is not None else "world"
+            out.append("body" if target == "body" else "world")
+        return out
+
+    def _close_devices(self) -> None:
+        for dev in self.devices:
+            if dev is not None:
+                with contextlib.suppress(Exception):
+                    dev.close()
+
+    def metadata(self) -> dict[str, str]:
+        import json
+
+        devs = []
+        for i, (e, dev) in enumerate(zip(self.opts.devices, self.devices, strict=True)):
+            info: DeviceInfo = dev.info
+            route = e.route.as_dict()
+            route["frame"] = ("world", "body", "heading")[int(self.router.route_frame[i])]
+            devs.append({"index": i, "url": e.url, "name": self.names[i], "kind": dev.kind,
+                         "driver": info.driver, "port": info.port, "serial": info.serial,
+                         "model": info.model, "rate_hz": info.rate_hz, "route": route,
+                         "calibration_target": dev.calibration.target})
+        return {
+            "format": FORMAT, "source": self.opts.source, "config_source": self.cfg.source,
+            "config_toml": self.cfg.text, "characters": str(self.opts.n_characters),
+            "dt": repr(self.dt), "clock": self.opts.clock,
+            "speed": "as fast as possible" if self.opts.speed is None else repr(self.opts.speed),
+            "devices": json.dumps(devs), "versions": json.dumps(versions()),
+            "record": json.dumps(self.opts.rec.__dict__), "loop": json.dumps(
+                self.opts.loop.__dict__),
+            "argv": json.dumps(self.opts.argv), "started_unix_ns": str(time.time_ns()),
+            "pid": str(os.getpid()), "scheduling": self.scheduling,
+        }
+
+    # -- running ------------------------------------------------------------------------
+    def stop(self, reason: str = "stopped") -> None:
+        if not self._stop.is_set():
+            self.stop_reason = reason
+        self._stop.set()
+
+    def run(self) -> SessionResult:
+        """Run until the duration, ``max_ticks``, a stop command or SIGINT/SIGTERM."""
+        opts = self.opts
+        paced = opts.clock == "wall" or opts.speed is not None
+        old_handlers = self._install_signals()
+        out = None
+        try:
+            if opts.trajectory_out:
+                from sim.trajectory import TrajectoryWriter
+
+                try:
+                    Path(opts.trajectory_out).parent.mkdir(parents=True, exist_ok=True)
+                    out = Path(opts.trajectory_out).open("w", newline="")
+                except OSError as exc:
+                    raise UserError(f"--out {opts.trajectory_out}: cannot write: "
+                                    f"{exc.strerror or exc}") from None
+                self.trajectory = TrajectoryWriter(out)
+            if opts.record:
+                self.recorder = Recorder.open(opts.record, self.metadata(), self.names,
+                                              time.time_ns(),
+                                              flush_ms=opts.rec.flush_ms)
+            return self._loop(paced)
+        finally:
+            if out is not None:
+                out.close()
+            self._close_devices()
+            self._leave_realtime()
+            self._restore_signals(old_handlers)
+
+    def _leave_realtime(self) -> None:
+        if self.realtime is not None:
+            self.realtime.__exit__(None, None, None)
+            self.realtime = None
+
+    def _install_signals(self) -> dict[int, Any]:
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, lambda s, f: self.stop(signal.Signals(s).name))
+        return old
+
+    @staticmethod
+    def _restore_signals(old: dict[int, Any]) -> None:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+    def _loop(self, paced: bool) -> SessionResult:
+        opts = self.opts
+        live = opts.clock == "wall"
+        max_ticks = opts.max_ticks
+        if opts.duration is not None and not live:
+            max_ticks = round(opts.duration / self.dt)
+        pacer = Pacer(self.stats.period_ns, spin_us=opts.loop.spin_us,
+                      max_catchup=opts.loop.max_catchup) if paced else None
+        self._pacer = pacer
+        state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
+        wall0 = time.perf_counter_ns()
+        if live:
+            self.t0_ns = wall0
+        if pacer is not None:
+            pacer.start(wall0)
+        if self.recorder is not None:
+            self._t0_unix_fix(wall0)
+        self._event("started", None, f"{opts.source}; scheduling {self.scheduling}")
+        self._sample_state()
+        next_status = wall0 + 1_000_000_000
+        end_wall = None if (opts.duration is None or not live) else \
+            wall0 + round(opts.duration * 1e9)
+        error = None
+        snap_every = opts.loop.snapshot_every
+        self.stats.update_rate(wall0)
+        try:
+            while not self._stop.is_set():
+                if max_ticks is not None and self.tick >= max_ticks:
+                    self.stop_reason = self.stop_reason or "end"
+                    break
+                if pacer is not None:
+                    tt = pacer.wait()
+                    self.stats.record(tt)
+                    now = tt.start_ns
+                    if tt.dropped:
+                        self._event("overrun", None, f"{tt.dropped} ticks dropped, "
+                                    f"{tt.lateness_ns / 1e3:.0f} us late")
+                else:
+                    now = time.perf_counter_ns()
+                if end_wall is not None and now >= end_wall:
+                    self.stop_reason = "duration"
+                    break
+                t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
+                self._tick(t_loop_ns, state_every)
+                if self.snapshot is not None and self.tick % snap_every == 0:
+                    self._publish()
+                if self.recorder is not None:
+                    self.recorder.maybe_flush()
+                    if self.recorder.error:
+                        error = self.recorder.error
+                        self.stop_reason = "recording failed"
+                        break
+                if now >= next_status:
+                    next_status = now + 1_000_000_000
+                    self._status(now, t_loop_ns)
+                if self.on_tick is not None:
+                    self.on_tick(self)
+                self.tick += 1
+        finally:
+            wall_s = (time.perf_counter_ns() - wall0) / 1e9
+            result = self._finish(wall_s, error)
+        return result
+
+    def _t0_unix_fix(self, wall0: int) -> None:
+        """Tie the recording's Unix times to the first tick."""
+        assert self.recorder is not None
+        self.recorder.t0_unix_ns = time.time_ns() - (time.perf_counter_ns() - wall0)
+
+    def _tick(self, t_loop_ns: int, state_every: int) -> None:
+        tick = self.tick
+        t_loop = t_loop_ns * 1e-9
+        t_route = tick * self.dt  # the router's time: ticks, so replays hold identically
+        if self.clock.simulated:
+            self.clock.set_ns(tick * self.dt_ns)
+        rec = self.recorder
+        for i, dev in enumerate(self.devices):
+            if dev is None:
+                continue
+            try:
+                batch = dev.poll()
+            except DeviceError as exc:
+                self._device_event(i, "error", str(exc), t_loop_ns)
+                with contextlib.suppress(Exception):
+                    dev.close()
+                self.devices[i] = None
+                continue
+            if batch:
+                self._rate_marks[i] += len(batch)
+                if rec is not None:
+                    self._record_samples(i, batch, tick, t_loop, t_loop_ns)
+                self.router.consume(i, batch, t_route)
+            for ev in dev.poll_events():
+                self._device_event(i, ev.kind, ev.message, t_loop_ns, ev.t_ns)
+        if self.commands is not None and tick % 10 == 0:
+            self._drain_commands(t_loop_ns)
+        while self._commands_at and self._commands_at[0][0] <= tick:
+            self._command(self._commands_at.pop(0)[1], t_loop_ns)
+        if self.paused:
+            return
+        world = self.world
+        state = world.state()
+        applied = self.router.apply(world, state, t_route)
+        world.step()
+        self.steps += 1
+        if applied is not None:
+            self.applied = applied
+            if rec is not None:
+                rec.write("/forces/applied", t_loop_ns, applied_json(applied, tick, t_loop))
+        if self.steps % state_every == 0 and rec is not None:
+            rec.write("/characters/state", t_loop_ns, state_json(world.state(), tick, t_loop))
+        if self.steps % self.trajectory_every == 0:
+            self._sample_state()
+
+    def _sample_state(self) -> None:
+        if self.trajectory is None and self.on_sample is None:
+            return
+        world = self.world
+        state = world.state()
+        if self.trajectory is not None:
+            self.trajectory.write(state, world.applied_force, world.applied_point)
+        if self.on_sample is not None:
+            self.on_sample(state, self.applied)
+
+    def _record_samples(self, i: int, batch: list[Sample], tick: int, t_loop: float,
+                        t_loop_ns: int) -> None:
+        """Write up to ``max_samples_per_tick`` of the newest samples, always including the
+        one the router holds (the newest valid), so that replay applies the same force."""
+        rec = self.recorder
+        assert rec is not None
+        cap = self.opts.rec.max_samples_per_tick
+        keep = batch
+        if len(batch) > cap:
+            keep = batch[-cap:]
+            newest_valid = next((s for s in reversed(batch) if s.valid), None)
+            if newest_valid is not None and newest_valid not in keep:
+                keep = [newest_valid] + batch[-(cap - 1):]
+            self.not_recorded[i] += len(batch) - len(keep)
+        topic = f"/devices/{i}/samples"
+        t0 = self.t0_ns
+        for s in keep:
+            rec.write(topic, t_loop_ns, sample_json(s, tick, t_loop, t0), s.t_arrival_ns - t0)
+
+    def _device_event(self, i: int, kind: str, message: str, t_loop_ns: int,
+                      t_ns: int | None = None) -> None:
+        t = t_loop_ns * 1e-9
+        extra: dict[str, Any] = {}
+        if kind in ("disconnected", "error"):
+            self.router.release(i)
+            self._down_since[i] = t
+        elif kind == "reconnected" and self._down_since[i] is not None:
+            extra["gap_s"] = round(t - self._down_since[i], 6)
+            self._down_since[i] = None
+        if t_ns is not None:
+            extra["t_event"] = (t_ns - self.t0_ns) * 1e-9
+        self._event(kind, i, message, **extra)
+
+    def _event(self, kind: str, device: int | None, message: str = "", **extra: Any) -> None:
+        if self.recorder is None:
+            return
+        t_ns = (time.perf_counter_ns() - self.t0_ns) if self.opts.clock == "wall" \
+            else self.tick * self.dt_ns
+        obj = {"t": t_ns * 1e-9, "tick": self.tick, "kind": kind, "device": device,
+               "message": message, **extra}
+        self.recorder.write("/session/events", t_ns, obj)
+
+    def _drain_commands(self, t_loop_ns: int) -> None:
+        while True:
+            try:
+                cmd = self.commands.get_nowait()
+            except queue_mod.Empty:
+                return
+            except (EOFError, OSError):
+                self.stop("command queue closed")
+                return
+            self._command(str(cmd), t_loop_ns)
+
+    def _command(self, cmd: str, t_loop_ns: int) -> None:
+        """stop, pause, resume, reset (recorded, so that a replay does the same), and
+        ``speed X`` (pacing only: X times real time, e.g. 0.25 for slow motion)."""
+        if cmd == "stop":
+            self.stop("stop command")
+            return
+        if cmd.startswith("speed "):
+            try:
+                x = float(cmd.split()[1])
+            except (IndexError, ValueError):
+                return
+            if self._pacer is not None and 0.01 <= x <= 100:
+                self._pacer.period_ns = round(self.dt_ns / x)
+                self._event("command", None, cmd)
+            return
+        if cmd not in ("pause", "resume", "reset"):
+            return
+        self._event("command", None, cmd)
+        if cmd == "pause":
+            self.paused = True
+        elif cmd == "resume":
+            self.paused = False
+        else:
+            self.world = World(self.cfg, self.opts.n_characters)
+            self.router._world_loaded = False
+
+    def _device_status(self, elapsed_s: float) -> list[dict[str, Any]]:
+        out = []
+        for i, dev in enumerate(self.devices):
+            rate = self._rate_marks[i] / elapsed_s if elapsed_s > 0 else 0.0
+            self.device_rate[i] = rate
+            self._rate_marks[i] = 0
+            c = dev.counters.as_dict() if dev is not None else {}
+            out.append({"index": i, "name": self.names[i],
+                        "connected": bool(dev is not None and dev.connected),
+                        "rate_hz": round(rate, 1), "samples": c.get("samples", 0),
+                        "invalid": c.get("invalid", 0), "dropped": c.get("dropped", 0),
+                        "disconnects": c.get("disconnects", 0),
+                        "reconnects": c.get("reconnects", 0),
+                        "not_recorded": self.not_recorded[i]})
+        return out
+
+    def _status(self, now_ns: int, t_loop_ns: int) -> None:
+        prev = self.stats._rate_mark
+        self.stats.update_rate(now_ns)
+        elapsed = (now_ns - prev[1]) / 1e9 if prev else 1.0
+        summary = self.stats.summary()
+        summary["devices"] = self._device_status(elapsed)
+        summary["t"] = t_loop_ns * 1e-9
+        summary["tick"] = self.tick
+        summary["sim_time"] = self.world.time
+        if self.recorder is not None:
+            self.recorder.write("/session/loop", t_loop_ns, summary)
+        if self.on_status is not None:
+            self.on_status(summary)
+        self._last_status = summary
+
+    def _publish(self, running: bool = True) -> None:
+        a = self.applied
+        d = len(self.devices)
+        zeros_d = np.zeros((d, 3))
+        status = getattr(self, "_last_status", None)
+        self.snapshot.publish(
+            tick=self.tick, sim_time=self.world.time, state=self.world.state(),
+            force=self.world.held_force, point=self.world.held_point,
+            connected=np.array([dev is not None and dev.connected for dev in self.devices]),
+            device_rate_hz=self.device_rate,
+            route_force=a.route_force if a is not None else zeros_d,
+            route_point=a.route_point if a is not None else zeros_d,
+            route_character=self.router.char if d else np.zeros(0, np.int64),
+            route_active=a.route_active if a is not None else np.zeros(d, bool),
+            loop_rate_hz=self.stats.rate_hz,
+            lateness_p99_us=status["lateness_us"]["p99"] if status else 0.0,
+            overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
+            status=status if self.tick % 250 == 0 else None)
+
+    def _finish(self, wall_s: float, error: str | None) -> SessionResult:
+        import json
+
+        reason = self.stop_reason or "stopped"
+        devs = self._device_status(max(wall_s, 1e-9))
+        for d, c in zip(devs, self.router.counters, strict=True):
+            d["applied"] = c.applied
+            d["expired"] = c.expired
+            d["nonfinite"] = c.nonfinite
+            d["rejected"] = c.rejected
+        loop = self.stats.summary() if self.stats.ticks else {"ticks": 0}
+        if self.snapshot is not None:
+            self._publish(running=False)
+        rec = self.recorder
+        if rec is not None:
+            self._event("stopped", None, reason, ticks=self.tick, steps=self.steps)
+            rec.close({"ticks": str(self.tick), "steps": str(self.steps),
+                       "sim_time": repr(self.world.time), "stop_reason": reason,
+                       "loop": json.dumps(loop), "devices": json.dumps(devs)})
+            error = error or rec.error
+        return SessionResult(ticks=self.tick, steps=self.steps, sim_time=self.world.time,
+                             wall_s=wall_s, stop_reason=reason, loop=loop, devices=devs,
+                             record=str(rec.path) if rec else None,
+                             record_messages=rec.messages if rec else 0, error=error)
+
+
+def run_session(opts: SessionOptions, **kw: Any) -> SessionResult:
+    """Build and run a session in this process."""
+    return Session(opts, **kw).run()
+
+
+# -- the session in its own process ------------------------------------------------------------
+def _child_main(opts: SessionOptions, shm_name: str, n_dev: int, commands: Any,
+                results: Any, feeds: dict[str, Any]) -> None:
+    from interact.snapshot import SnapshotBuffer
+
+    _die_with_parent()
+    if feeds:  # the window's mouse pokes arrive on these queues (render.mouse feeds)
+        from render.mouse import PokeFeed, attach_feed
+
+        for name, q in feeds.items():
+            attach_feed(name, PokeFeed(q))
+    snap = SnapshotBuffer(opts.n_characters, n_dev, name=shm_name, create=False)
+    try:
+        session = Session(opts, snapshot=snap, commands=commands)
+        results.put(("ready", None))
+        result = session.run()
+        results.put(("done", result))
+    except UserError as exc:
+        results.put(("error", str(exc)))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent as one line
+        results.put(("error", f"session process failed: {type(exc).__name__}: {exc}"))
+    finally:
+        snap.close()
+
+
+def _die_with_parent() -> None:
+    """SIGTERM this process when its parent dies, so the recording is still closed."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+class SessionProcess:
+    """A session in a child process: ``snapshot()`` to look, ``send()`` to command.
+
+    ``feeds`` names the ``mouse://FEED`` feeds whose pokes come from this process: for each,
+    :meth:`feed_queue` is the queue to give the window's :class:`render.mouse.PokeFeed`."""
+
+    def __init__(self, opts: SessionOptions, feeds: Sequence[str] = ()) -> None:
+        import multiprocessing as mp
+
+        from interact.snapshot import SnapshotBuffer
+
+        self.opts = opts
+        ctx = mp.get_context("spawn")
+        self.snap = SnapshotBuffer(opts.n_characters, len(opts.devices))
+        self.commands = ctx.Queue()
+        self.results = ctx.Queue()
+        self.feeds = {name: ctx.Queue() for name in feeds}
+        self.proc = ctx.Process(target=_child_main, name="interact session", daemon=True,
+                                args=(opts, self.snap.name, len(opts.devices), self.commands,
+                                      self.results, self.feeds))
+        self.result: SessionResult | None = None
+        self.error: str | None = None
+
+    def start(self, timeout: float = 60.0) -> SessionProcess:
+        """Start the child and wait until its devices are open (errors are raised here)."""
+        self.proc.start()
+        kind, value = self._get(timeout)
+        if kind == "error":
+            self.proc.join(5)
+            raise UserError(value)
+        return self
+
+    def _get(self, timeout: float) -> tuple[str, Any]:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                return self.results.get(timeout=0.2)
+            except queue_mod.Empty:
+                if not self.proc.is_alive():
+                    return ("error", f"session process exited (code {self.proc.exitcode})")
+                if time.monotonic() > deadline:
+                    return ("error", "session process did not start in time")
+
+    def snapshot(self):
+        return self.snap.read()
+
+    def send(self, command: str) -> None:
+        """``stop``, ``pause``, ``resume``, ``reset`` or ``speed X``."""
+        self.commands.put(command)
+
+    def feed_queue(self, name: str = "default") -> Any:
+        return self.feeds[name]
+
+    @property
+    def running(self) -> bool:
+        return self.proc.is_alive() and self.result is None and self.error is None
+
+    def wait(self, timeout: float | None = None) -> SessionResult | None:
+        """Wait for the session to end; its result (or None, ``error`` set)."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.result is None and self.error is None:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            if remaining == 0.0:
+                return None
+            kind, value = self._get(remaining if remaining is not None else 1e9)
+            if kind == "done":
+                self.result = value
+            elif kind == "error":
+                self.error = value
+        self.proc.join(5)
+        return self.result
+
+    def stop(self, timeout: float = 10.0) -> SessionResult | None:
+        if self.proc.is_alive():
+            with contextlib.suppress(Exception):
+                self.send("stop")
+        result = self.wait(timeout)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(5)
+        return result
+
+    def close(self) -> None:
+        self.snap.close()
+
+
+def ensure_path_writable(path: str | None) -> None:
+    """Fail before any device opens when the recording path cannot be created."""
+    if not path:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise UserError(f"--record {p}: is a directory")
+    parent = p.parent if str(p.parent) else Path(".")
+    if parent.exists() and not os.access(parent, os.W_OK):
+        raise UserError(f"--record {p}: cannot write: permission denied on {parent}")

@@ -1,0 +1,184 @@
+"""State snapshots in shared memory: how the loop process shows the renderer what is going on.
+
+The loop writes; any number of readers (the window, a status printer, a benchmark) read
+without ever blocking it. A sequence counter (seqlock) makes reads consistent: the writer
+makes it odd, writes, makes it even; a reader copies and retries if it saw it odd or changed.
+
+What a :class:`Snapshot` holds (world frame, SI): for each of N characters ``r``, ``rdot``,
+``theta``, ``theta_dot``, ``quat`` (w, x, y, z, world-from-S_r), ``state`` and ``behavior``
+(indices into sim.state.STATE_NAMES / BEHAVIOR_NAMES), the external ``force`` acting on it
+and its application ``point``; for each of D devices whether it is ``connected``, its sample
+rate (Hz, over the last second), its route's current world ``route_force``/``route_point``
+and character; and the loop's ``tick``, ``sim_time``, ``loop_rate_hz``, lateness p99 (µs),
+overrun count, ``paused``. ``status`` is a short JSON text (device names and counters),
+updated about once a second.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from dataclasses import dataclass
+from multiprocessing import resource_tracker, shared_memory
+from typing import Any
+
+import numpy as np
+
+_STATUS_BYTES = 8192
+# name -> (dtype, shape given (N, D))
+_FIELDS: tuple[tuple[str, str, Any], ...] = (
+    ("r", "f8", lambda n, d: (n, 3)),
+    ("rdot", "f8", lambda n, d: (n, 3)),
+    ("theta", "f8", lambda n, d: (n, 3)),
+    ("theta_dot", "f8", lambda n, d: (n, 3)),
+    ("quat", "f8", lambda n, d: (n, 4)),
+    ("force", "f8", lambda n, d: (n, 3)),
+    ("point", "f8", lambda n, d: (n, 3)),
+    ("state", "i8", lambda n, d: (n,)),
+    ("behavior", "i8", lambda n, d: (n,)),
+    ("connected", "i8", lambda n, d: (d,)),
+    ("device_rate_hz", "f8", lambda n, d: (d,)),
+    ("route_force", "f8", lambda n, d: (d, 3)),
+    ("route_point", "f8", lambda n, d: (d, 3)),
+    ("route_character", "i8", lambda n, d: (d,)),
+    ("route_active", "i8", lambda n, d: (d,)),
+)
+# header: seq, tick, n, d, paused, overruns, status_len, running; then f8: sim_time, rate, p99
+_HEAD_I, _HEAD_F = 8, 4
+
+
+@dataclass
+class Snapshot:
+    tick: int
+    sim_time: float
+    loop_rate_hz: float
+    lateness_p99_us: float
+    overruns: int
+    paused: bool
+    running: bool
+    r: np.ndarray
+    rdot: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    quat: np.ndarray
+    force: np.ndarray
+    point: np.ndarray
+    state: np.ndarray
+    behavior: np.ndarray
+    connected: np.ndarray
+    device_rate_hz: np.ndarray
+    route_force: np.ndarray
+    route_point: np.ndarray
+    route_character: np.ndarray
+    route_active: np.ndarray
+    status: dict[str, Any]
+
+
+def _layout(n: int, d: int) -> tuple[dict[str, tuple[int, str, tuple[int, ...]]], int]:
+    off = 8 * (_HEAD_I + _HEAD_F)
+    out = {}
+    for name, dtype, shape_of in _FIELDS:
+        shape = shape_of(n, d)
+        out[name] = (off, dtype, shape)
+        off += 8 * int(np.prod(shape))
+    return out, off + _STATUS_BYTES
+
+
+class SnapshotBuffer:
+    """One shared-memory block; ``create=True`` in the owner, else attach by ``name``."""
+
+    def __init__(self, n_characters: int, n_devices: int, name: str | None = None,
+                 create: bool = True) -> None:
+        self.n, self.d = n_characters, n_devices
+        layout, size = _layout(n_characters, n_devices)
+        self.shm = shared_memory.SharedMemory(name=name, create=create, size=size)
+        self.owner = create
+        if not create:  # Python < 3.13 tracks attached blocks too; only the owner unlinks
+            with contextlib.suppress(Exception):
+                resource_tracker.unregister(self.shm._name, "shared_memory")
+        buf = self.shm.buf
+        self._hi = np.ndarray((_HEAD_I,), np.int64, buf, 0)
+        self._hf = np.ndarray((_HEAD_F,), np.float64, buf, 8 * _HEAD_I)
+        self._a = {k: np.ndarray(shape, dt, buf, off) for k, (off, dt, shape) in layout.items()}
+        self._status = np.ndarray((_STATUS_BYTES,), np.uint8, buf, size - _STATUS_BYTES)
+        if create:
+            self._hi[:] = 0
+            self._hi[2], self._hi[3] = n_characters, n_devices
+            self._a["quat"][:, 0] = 1.0
+
+    @property
+    def name(self) -> str:
+        return self.shm.name
+
+    # -- writer -------------------------------------------------------------------------
+    def publish(self, *, tick: int, sim_time: float, state: Any, force: np.ndarray,
+                point: np.ndarray, connected: np.ndarray, device_rate_hz: np.ndarray,
+                route_force: np.ndarray, route_point: np.ndarray,
+                route_character: np.ndarray, route_active: np.ndarray,
+                loop_rate_hz: float, lateness_p99_us: float, overruns: int, paused: bool,
+                running: bool = True, status: dict[str, Any] | None = None) -> None:
+        hi, a = self._hi, self._a
+        hi[0] += 1  # odd: writing
+        hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
+        self._hf[0], self._hf[1], self._hf[2] = sim_time, loop_rate_hz, lateness_p99_us
+        a["r"][:] = state.r
+        a["rdot"][:] = state.rdot
+        a["theta"][:] = state.theta
+        a["theta_dot"][:] = state.theta_dot
+        a["quat"][:] = state.quat
+        a["state"][:] = state.state
+        a["behavior"][:] = state.behavior
+        a["force"][:] = force
+        a["point"][:] = point
+        a["connected"][:] = connected
+        a["device_rate_hz"][:] = device_rate_hz
+        a["route_force"][:] = route_force
+        a["route_point"][:] = route_point
+        a["route_character"][:] = route_character
+        a["route_active"][:] = route_active
+        if status is not None:
+            raw = json.dumps(status, separators=(",", ":")).encode()[:_STATUS_BYTES]
+            self._status[: len(raw)] = np.frombuffer(raw, np.uint8)
+            hi[6] = len(raw)
+        hi[0] += 1  # even: consistent
+
+    def mark_stopped(self) -> None:
+        self._hi[0] += 1
+        self._hi[7] = 0
+        self._hi[0] += 1
+
+    # -- reader -------------------------------------------------------------------------
+    def read(self, retries: int = 1000) -> Snapshot | None:
+        """A consistent copy, or None if the writer has published nothing yet."""
+        hi = self._hi
+        for _ in range(retries):
+            seq = int(hi[0])
+            if seq == 0:
+                return None
+            if seq & 1:
+                continue
+            head = hi.copy()
+            hf = self._hf.copy()
+            arrays = {k: v.copy() for k, v in self._a.items()}
+            status_len = int(head[6])
+            raw = bytes(self._status[:status_len]) if status_len else b""
+            if int(hi[0]) == seq:
+                try:
+                    status = json.loads(raw) if raw else {}
+                except ValueError:
+                    status = {}
+                return Snapshot(tick=int(head[1]), sim_time=float(hf[0]),
+                                loop_rate_hz=float(hf[1]), lateness_p99_us=float(hf[2]),
+                                overruns=int(head[5]), paused=bool(head[4]),
+                                running=bool(head[7]), status=status, **arrays)
+        return None
+
+    def close(self) -> None:
+        self._a.clear()
+        self._hi = self._hf = self._status = None  # type: ignore[assignment]
+        self.shm.close()
+        if self.owner:
+            try:
+                self.shm.unlink()
+            except FileNotFoundError:
+                pass
