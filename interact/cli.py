@@ -38,7 +38,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="interact", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="interact",
+        description="A testbed for physical interaction with keyframe-animated characters.",
+    )
     parser.add_argument("--version", action="version", version=f"interact {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
