@@ -3,6 +3,10 @@ PNG frames and MP4 video through imageio-ffmpeg's bundled ffmpeg."""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import functools
+from collections.abc import Iterator
 from pathlib import Path
 
 import moderngl
@@ -12,6 +16,27 @@ from interact.errors import UserError
 from render.camera import Camera
 from render.renderer import Renderer
 from render.scene import Scene
+
+
+@functools.cache
+def _egl() -> ctypes.CDLL | None:
+    try:
+        lib = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return None
+    lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
+    lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+    return lib
+
+
+def release_egl_current() -> None:
+    """Leave no EGL context current on this thread. libglvnd refuses to make a GLX context
+    (the window's) current on a thread that still has an EGL one, and the reverse; so every
+    headless context here is made current only while it is used."""
+    lib = _egl()
+    dpy = lib.eglGetCurrentDisplay() if lib is not None else None
+    if dpy:
+        lib.eglMakeCurrent(dpy, None, None, None)
 
 
 def create_headless_context() -> moderngl.Context:
@@ -66,37 +91,64 @@ class RenderTarget:
 
 
 class Offscreen:
-    """A renderer with its own headless context and framebuffer; ``render`` returns pixels."""
+    """A renderer with its own headless context and framebuffer; ``render`` returns pixels.
+    Its context is current only inside its own calls, so several of these and a window can
+    live in one thread."""
 
     def __init__(self, size: tuple[int, int] = (1280, 720), samples: int = 4,
                  ctx: moderngl.Context | None = None) -> None:
         self.ctx = ctx or create_headless_context()
-        self.size = (int(size[0]), int(size[1]))
-        self.target = RenderTarget(self.ctx, self.size, samples)
-        self.samples = self.target.samples
-        self.renderer = Renderer(self.ctx, self.size)
+        try:
+            self.size = (int(size[0]), int(size[1]))
+            self.target = RenderTarget(self.ctx, self.size, samples)
+            self.samples = self.target.samples
+            self.renderer = Renderer(self.ctx, self.size)
+            self.gl_renderer = str(self.ctx.info["GL_RENDERER"])
+        finally:
+            release_egl_current()
 
-    @property
-    def gl_renderer(self) -> str:
-        return str(self.ctx.info["GL_RENDERER"])
+    @contextlib.contextmanager
+    def current(self) -> Iterator[moderngl.Context]:
+        """Make this context current for the block (then none)."""
+        self.ctx.__enter__()
+        try:
+            yield self.ctx
+        finally:
+            release_egl_current()
 
     def draw(self, scene: Scene, camera: Camera) -> None:
         """Render without reading back (for timing); ``finish`` waits for the GL."""
-        self.renderer.draw(scene, camera, self.target.fbo)
-        self.target.resolve()
+        with self.current():
+            self.renderer.draw(scene, camera, self.target.fbo)
+            self.target.resolve()
 
     def finish(self) -> None:
-        self.ctx.finish()
+        with self.current():
+            self.ctx.finish()
 
     def render(self, scene: Scene, camera: Camera) -> np.ndarray:
         """The frame as (H, W, 3) uint8 RGB, top row first."""
-        self.draw(scene, camera)
-        image = self.target.read()
-        self.renderer.check_error()
+        with self.current():
+            self.renderer.draw(scene, camera, self.target.fbo)
+            self.target.resolve()
+            image = self.target.read().copy()
+            self.renderer.check_error()
         return image
 
+    def read_depth(self) -> np.ndarray:
+        """The last frame's depth (see :meth:`RenderTarget.read_depth`)."""
+        with self.current():
+            return self.target.read_depth().copy()
+
+    @property
+    def error(self) -> str:
+        """OpenGL's error flag (``GL_NO_ERROR`` when all went well)."""
+        with self.current():
+            return self.ctx.error
+
     def release(self) -> None:
-        self.ctx.release()
+        with self.current():
+            self.ctx.release()
 
     def __enter__(self) -> Offscreen:
         return self

@@ -23,7 +23,7 @@ import numpy as np
 from interact.errors import UserError
 from render.camera import Camera
 from render.mouse import Poker
-from render.offscreen import RenderTarget
+from render.offscreen import RenderTarget, release_egl_current
 from render.renderer import Renderer
 from render.scene import Scene
 from render.snapshot import SceneBuilder, Snapshot, hud_blocks
@@ -60,6 +60,7 @@ class Window:
             glfw.terminate()
             raise UserError("cannot open a window: glfw could not create an OpenGL 3.3 "
                             "context on this display")
+        release_egl_current()
         glfw.make_context_current(self.handle)
         glfw.swap_interval(1)
         self.ctx = moderngl.create_context()
@@ -85,6 +86,8 @@ class Window:
         glfw.set_cursor_pos_callback(self.handle, self._on_cursor)
         glfw.set_scroll_callback(self.handle, self._on_scroll)
         glfw.set_key_callback(self.handle, self._on_key)
+        self.gl_renderer = str(self.ctx.info["GL_RENDERER"])
+        glfw.make_context_current(None)  # current only while drawing (see offscreen.py)
 
     # ----------------------------------------------------------------- drawing
     @property
@@ -99,6 +102,24 @@ class Window:
 
     def draw(self, snap: Snapshot, capture: bool = False) -> np.ndarray | None:
         """Draw ``snap`` and show it; with ``capture`` also return the frame (H, W, 3)."""
+        release_egl_current()
+        glfw.make_context_current(self.handle)
+        try:
+            return self._draw(snap, capture)
+        finally:
+            glfw.make_context_current(None)
+
+    @property
+    def error(self) -> str:
+        """OpenGL's error flag (``GL_NO_ERROR`` when all went well)."""
+        release_egl_current()
+        glfw.make_context_current(self.handle)
+        try:
+            return self.ctx.error
+        finally:
+            glfw.make_context_current(None)
+
+    def _draw(self, snap: Snapshot, capture: bool) -> np.ndarray | None:
         now = time.perf_counter()
         self._frame_times = [t for t in self._frame_times if now - t < 1.0] + [now]
         self.poker.update(snap, time.perf_counter_ns())
@@ -138,7 +159,10 @@ class Window:
     def close(self) -> None:
         if self.handle is not None:
             self.poker.release(time.perf_counter_ns())
+            release_egl_current()
+            glfw.make_context_current(self.handle)
             self.ctx.release()
+            glfw.make_context_current(None)
             glfw.destroy_window(self.handle)
             self.handle = None
             glfw.terminate()

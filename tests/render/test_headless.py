@@ -17,9 +17,9 @@ W, H = 240, 180
 def silhouette(off, scene: Scene, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
     """(image, mask of pixels where something nearer than the floor was drawn)."""
     off.render(Scene(), camera)
-    floor = off.target.read_depth().copy()
+    floor = off.read_depth()
     image = off.render(scene, camera).copy()
-    depth = off.target.read_depth()
+    depth = off.read_depth()
     return image, depth < floor - 1e-7
 
 
@@ -31,7 +31,7 @@ def test_rest_pose_covers_the_projected_skeleton_and_floor_shows(off):
     cam = Camera(target=np.array([0.0, 0.75, 0.0]), distance=3.2,
                  azimuth=math.radians(30), elevation=math.radians(10))
     image, mask = silhouette(off, SceneBuilder().build(rest_snapshot(), hud=[]), cam)
-    assert off.ctx.error == "GL_NO_ERROR"
+    assert off.error == "GL_NO_ERROR"
 
     skel = load_skeleton()
     joints = skel.rest_positions() + [0.0, 0.8, 0.0]  # S_r is at the centre of mass
@@ -58,7 +58,7 @@ def test_rest_pose_covers_the_projected_skeleton_and_floor_shows(off):
 
     # the floor: drawn below the horizon (depth < 1), grey, lit; the sky above it
     off.render(Scene(), cam)
-    floor_depth = off.target.read_depth()
+    floor_depth = off.read_depth()
     assert (floor_depth[-10:] < 1.0).all() and (floor_depth[:5] == 1.0).all()
     floor_px = image[-25:][~mask[-25:]].astype(float)
     assert floor_px.mean() > 110
@@ -91,4 +91,4 @@ def test_hud_text_is_drawn_on_a_panel(off):
     assert (region > 30).mean() > 0.3  # the panel darkens the corner
     lum = with_hud[:40, :120].mean(axis=2)
     assert (lum > 200).sum() > 20  # and light glyphs sit on it
-    assert off.ctx.error == "GL_NO_ERROR"
+    assert off.error == "GL_NO_ERROR"

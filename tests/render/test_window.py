@@ -28,7 +28,7 @@ def test_window_opens_draws_reads_back_and_closes(display):
     win = Window(SIZE, title="test", camera=cam, visible=True)
     try:
         assert not win.closed
-        assert win.ctx.info["GL_RENDERER"]
+        assert win.gl_renderer
         snap = standing()
         for _ in range(3):
             win.draw(snap)
@@ -45,7 +45,7 @@ def test_window_opens_draws_reads_back_and_closes(display):
         x, y = np.round(body).astype(int)
         assert np.abs(image[y, x].astype(float) - floor.mean(axis=(0, 1))).sum() > 60
         assert np.abs(with_hud[:20, :60].astype(float) - image[:20, :60]).mean() > 10
-        assert win.ctx.error == "GL_NO_ERROR"
+        assert win.error == "GL_NO_ERROR"
         # keys become events for the session; flags the HUD shows follow them
         win._on_key(win.handle, glfw.KEY_SPACE, 0, glfw.PRESS, 0)
         win._on_key(win.handle, glfw.KEY_S, 0, glfw.PRESS, 0)
