@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
@@ -183,21 +182,3 @@ def hud_blocks(snap: Snapshot, extra: list[str] | None = None) -> list[tuple[str
     lines += snap.status + (extra or [])
     return [("top-left", "\n".join(lines))]
 
-
-def from_loop(s: Any) -> Snapshot:
-    """A render snapshot from the live session's shared-memory snapshot
-    (``interact.snapshot.Snapshot``: index-coded states, loop and device figures), with the
-    HUD's status lines: loop rate, lateness p99, overruns, and each device's link and rate."""
-    from sim.state import BEHAVIOR_NAMES, STATE_NAMES
-
-    lines = [f"loop {s.loop_rate_hz:6.0f} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
-             f"overruns {s.overruns}"]
-    named = {d.get("index", i): d.get("name", "") for i, d in
-             enumerate((s.status or {}).get("devices", []))}
-    for i, (up, rate) in enumerate(zip(s.connected, s.device_rate_hz, strict=True)):
-        name = named.get(i) or f"device {i}"
-        lines.append(f"{name}: {f'{rate:.0f} Hz' if up else 'DISCONNECTED'}")
-    return Snapshot(t=float(s.sim_time), r=s.r, quat=s.quat, rdot=s.rdot, theta=s.theta,
-                    state=[STATE_NAMES[k] for k in s.state],
-                    behavior=[BEHAVIOR_NAMES[k] for k in s.behavior], force=s.force,
-                    point=s.point, status=lines)
