@@ -50,6 +50,7 @@ BUILTIN: dict[str, str] = {
     "line": "devices.drivers.line:LineDevice",
     "spacemouse": "devices.drivers.spacemouse:SpaceMouseDevice",
     "godirect": "devices.drivers.godirect:GoDirectDevice",
+    "falcon": "devices.drivers.falcon:FalconDevice",
 }
 
 _runtime: dict[str, type[Device]] = {}
