@@ -234,7 +234,8 @@ def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Cam
 def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] = (1280, 720),
                       fps: float = 60.0, camera: Camera | None = None, speed: float = 1.0,
                       pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
-                      progress: Callable[[int, int], None] | None = None) -> int:
+                      samples: int = 4, progress: Callable[[int, int], None] | None = None
+                      ) -> int:
     """Write the trajectory as a video (``out`` ending .mp4/.mkv/.mov/.avi) or as numbered
     PNGs in the folder ``out``. Returns the number of frames written."""
     from render.offscreen import VideoWriter, save_png
@@ -252,7 +253,7 @@ def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] =
     n = 0
     try:
         for _t, _snap, image in iter_frames(traj, size, fps, camera, speed, pose_fn,
-                                            times=times):
+                                            samples=samples, times=times):
             if is_video:
                 writer.write(image)
             else:

@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
                    help="playback speed (0.25: four times slower)")
     p.add_argument("--camera", metavar="SPEC", help="camera placement (see above)")
+    p.add_argument("--samples", type=int, default=4, metavar="N",
+                   help="multisample anti-aliasing samples (0: off, faster)")
     p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
     p.add_argument("--keyframes", metavar="FILE", help="keyframe set TOML for the pose "
                    "(default: configs/keyframes/paper.toml)")
@@ -47,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     if not 1.0 <= args.fps <= 240.0:
         raise UserError(f"--fps {args.fps:g}: must be between 1 and 240")
+    if not 0 <= args.samples <= 16:
+        raise UserError(f"--samples {args.samples}: must be between 0 and 16")
     if not 0.01 <= args.speed <= 100.0:
         raise UserError(f"--speed {args.speed:g}: must be between 0.01 and 100")
     camera = parse_camera(args.camera)
@@ -63,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         return None if args.rest_pose else KeyframePoser(args.keyframes)
 
     n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
-                          pose_fn=poser(), progress=progress)
+                          pose_fn=poser(), samples=args.samples, progress=progress)
     if tty:
         print(file=sys.stderr)
     elapsed = time.perf_counter() - start
