@@ -8,8 +8,9 @@ from a test. The renderer never steps anything: it draws the latest snapshot it 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -26,6 +27,8 @@ ARROW_RADIUS = 0.016
 ARROW_COLOR = (0.95, 0.18, 0.10)
 POKE_COLOR = (1.0, 0.78, 0.10)
 FORCE_EPS = 1e-6  # N: below this a force counts as absent
+BOX_COLOR = (0.66, 0.52, 0.36)
+BALL_COLOR = (0.30, 0.62, 0.70)
 
 
 @dataclass
@@ -36,9 +39,10 @@ class Snapshot:
     into the keyframe space). ``joint_quats`` (N, J, 4) are the local joint rotations of the
     keyframe pose, if the sender computed them; else the builder's pose source is asked, and
     without one the rest pose is drawn. ``force``/``point`` (N, 3) are the total external
-    force on each character and where it acts. ``objects`` are the extra rigid bodies as
-    boxes: (K, 3) positions, (K, 4) quaternions, (K, 3) half extents; ``proxy`` a haptic
-    proxy position (3,) or None.
+    force on each character and where it acts. ``objects`` are the extra rigid bodies:
+    (K, 3) positions, (K, 4) quaternions (``World.object_poses()``) and their K shapes, each
+    with ``shape`` ("box" or "sphere") and ``size`` (half extents, or the radius) as in
+    ``sim.config.ObjectConfig``; ``proxy`` a haptic proxy position (3,) or None.
     ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
@@ -54,7 +58,7 @@ class Snapshot:
     behavior: list[str] | None = None
     force: np.ndarray | None = None
     point: np.ndarray | None = None
-    objects: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    objects: tuple[np.ndarray, np.ndarray, Sequence[Any]] | None = None
     proxy: np.ndarray | None = None
     poke: tuple[np.ndarray, np.ndarray] | None = None
     status: list[str] = field(default_factory=list)
@@ -152,9 +156,14 @@ class SceneBuilder:
             scene.add_arrows(force_arrows(p, f, POKE_COLOR, pull=True))
             scene.add_capsules(S.spheres(p, 0.022, POKE_COLOR))
         if snap.objects is not None and len(snap.objects[0]):
-            pos, quat, half = snap.objects
-            scene.add_boxes(S.boxes(pos, rot.to_matrix(np.asarray(quat, float)), half,
-                                    (0.62, 0.52, 0.38)))
+            pos, quat, shapes = snap.objects
+            rots = rot.to_matrix(np.asarray(quat, float).reshape(-1, 4))
+            for k, obj in enumerate(shapes):
+                if obj.shape == "box":
+                    scene.add_boxes(S.boxes(pos[k], rots[k], obj.size, BOX_COLOR))
+                else:
+                    scene.add_capsules(S.ellipsoids(pos[k], rots[k], np.full(3, obj.size[0]),
+                                                    BALL_COLOR))
         if snap.proxy is not None:
             scene.add_capsules(S.spheres(np.asarray(snap.proxy), 0.03, (0.35, 0.85, 0.95)))
         scene.hud = hud if hud is not None else hud_blocks(snap)

@@ -92,3 +92,23 @@ def test_hud_text_is_drawn_on_a_panel(off):
     lum = with_hud[:40, :120].mean(axis=2)
     assert (lum > 200).sum() > 20  # and light glyphs sit on it
     assert off.error == "GL_NO_ERROR"
+
+
+def test_extra_rigid_bodies_are_drawn_where_the_world_puts_them(off):
+    from sim.config import ObjectConfig
+    from sim.rotations import from_axis_angle
+
+    objs = [ObjectConfig("crate", "box", (0.2, 0.2, 0.2), 5.0, (1.0, 0.2, 0.0), 0.8),
+            ObjectConfig("ball", "sphere", (0.15,), 1.0, (-1.0, 0.15, 0.0), 0.8)]
+    pos = np.array([[1.0, 0.2, 0.0], [-1.0, 0.15, 0.0]])
+    quat = np.stack([from_axis_angle(np.array([0.0, 1, 0]), np.array(0.6)),
+                     np.array([1.0, 0, 0, 0])])
+    snap = Snapshot(t=0.0, r=np.zeros((0, 3)), quat=np.zeros((0, 4)), objects=(pos, quat, objs))
+    cam = Camera(target=np.array([0.0, 0.2, 0.0]), distance=4.0, follow=False)
+    _, mask = silhouette(off, SceneBuilder().build(snap, hud=[]), cam)
+    for p, size in ((pos[0], 0.2), (pos[1], 0.15)):
+        x, y = np.round(cam.project(p, W, H)).astype(int)
+        assert mask[y, x]
+        edge = cam.project(p + [0.0, size * 1.6, 0.0], W, H)  # above it: floor or sky
+        assert not mask[int(edge[1]), int(edge[0])]
+    assert not mask[H // 2, W // 2]  # nothing between them
