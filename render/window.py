@@ -62,10 +62,10 @@ class Window:
                             "context on this display")
         release_egl_current()
         glfw.make_context_current(self.handle)
-        glfw.swap_interval(1)
+        glfw.swap_interval(0)  # the caller paces frames (run_window, the session frontend)
         self.ctx = moderngl.create_context()
-        # draw offscreen, then blit to the window: reading the default framebuffer back is
-        # an error in some core-profile drivers, and this way capture reads what is shown
+        # multisampled or captured frames are drawn offscreen and blitted to the window:
+        # reading the default framebuffer back is an error in some core-profile drivers
         self.samples = samples
         self.target = RenderTarget(self.ctx, glfw.get_framebuffer_size(self.handle), samples)
         self.renderer = Renderer(self.ctx, self.target.size)
@@ -142,10 +142,14 @@ class Window:
             self.target.release()
             self.target = RenderTarget(self.ctx, size, self.samples)
             self.renderer.resize(size)
-        self.renderer.draw(self._scene, self.camera, self.target.fbo)
-        self.target.resolve()
-        image = self.target.read().copy() if capture else None
-        self.ctx.copy_framebuffer(self.ctx.screen, self.target.resolved)
+        image = None
+        if self.samples or capture:
+            self.renderer.draw(self._scene, self.camera, self.target.fbo)
+            self.target.resolve()
+            image = self.target.read().copy() if capture else None
+            self.ctx.copy_framebuffer(self.ctx.screen, self.target.resolved)
+        else:  # straight to the window: saves the blit, a few ms on a software renderer
+            self.renderer.draw(self._scene, self.camera, self.ctx.screen)
         self.renderer.check_error()
         glfw.swap_buffers(self.handle)
         glfw.poll_events()
