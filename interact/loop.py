@@ -1,7 +1,9 @@
 """Pacing the fixed-step loop on ``time.perf_counter_ns``, and measuring how well it keeps time.
 
 Tick k is due at ``t0 + k * period``. :meth:`Pacer.wait` sleeps until ``spin`` before the
-due time, then spins on the clock (``time.sleep`` alone wakes 50–1000 µs late). The process
+due time, then spins on the clock (``time.sleep`` alone wakes 50–1000 µs late), yielding the
+GIL at each turn so that device reader threads decode what arrived now rather than at the
+tick. The process
 asks for a timer slack of 1 ns and, where allowed, SCHED_FIFO (:func:`realtime_setup`).
 
 Overrun policy: a tick that starts late is run at once, and so are the ticks that fell due
@@ -170,7 +172,8 @@ class Pacer:
         if due - now > self.spin_ns:
             time.sleep((due - now - self.spin_ns) * 1e-9)
             now = clock()
-        while now < due:
+        while now < due:  # yielding releases the GIL: device readers run now, not at the tick
+            os.sched_yield()
             now = clock()
         behind = (now - due) // self.period_ns  # ticks (after this one) already due
         dropped = 0

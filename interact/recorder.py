@@ -130,6 +130,9 @@ class Recorder:
              t0_unix_ns: int, flush_ms: float = 50.0) -> Recorder:
         """Create the file; an unwritable path is a one-line UserError here, at the start."""
         p = Path(path)
+        blocker = next((a for a in p.parents if a.exists() and not a.is_dir()), None)
+        if blocker is not None:
+            raise UserError(f"--record {p}: cannot write: {blocker} is a file, not a directory")
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
             f = p.open("wb")
@@ -139,6 +142,9 @@ class Recorder:
         rec._f = f
         rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
         rec._guard(rec._start, metadata)
+        if rec.error:
+            rec.close()
+            raise UserError(f"--record {p}: {rec.error.split(': ', 1)[-1]}")
         return rec
 
     def _start(self, metadata: dict[str, str]) -> None:

@@ -313,6 +313,8 @@ class Session:
         self.t0_ns = 0
         self.applied: Applied | None = None
         self._pacer: Pacer | None = None
+        self._last_status: dict[str, Any] | None = None
+        self._status_shown: dict[str, Any] | None = None
         paced = opts.clock == "wall" or opts.speed is not None
         self.realtime = Realtime(fifo=opts.clock == "wall" and opts.loop.realtime) \
             if paced else None
@@ -463,7 +465,8 @@ class Session:
             pacer.start(wall0)
         if self.recorder is not None:
             self._t0_unix_fix(wall0)
-        self._event("started", None, f"{opts.source}; scheduling {self.scheduling}")
+        self._event("started", None, f"{opts.source}; scheduling {self.scheduling}",
+                    t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
         self._sample_state()
         next_status = wall0 + 1_000_000_000
         end_wall = None if (opts.duration is None or not live) else \
@@ -490,6 +493,7 @@ class Session:
                     break
                 t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
                 self._tick(t_loop_ns, state_every)
+                self.tick += 1
                 if self.snapshot is not None and self.tick % snap_every == 0:
                     self._publish()
                 if self.recorder is not None:
@@ -503,7 +507,6 @@ class Session:
                     self._status(now, t_loop_ns)
                 if self.on_tick is not None:
                     self.on_tick(self)
-                self.tick += 1
         finally:
             wall_s = (time.perf_counter_ns() - wall0) / 1e9
             result = self._finish(wall_s, error)
@@ -683,7 +686,9 @@ class Session:
         a = self.applied
         d = len(self.devices)
         zeros_d = np.zeros((d, 3))
-        status = getattr(self, "_last_status", None)
+        status = self._last_status
+        fresh = status is not None and status is not self._status_shown
+        self._status_shown = status
         self.snapshot.publish(
             tick=self.tick, sim_time=self.world.time, state=self.world.state(),
             force=self.world.held_force, point=self.world.held_point,
@@ -696,7 +701,7 @@ class Session:
             loop_rate_hz=self.stats.rate_hz,
             lateness_p99_us=status["lateness_us"]["p99"] if status else 0.0,
             overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
-            status=status if self.tick % 250 == 0 else None)
+            status=status if fresh else None)
 
     def _finish(self, wall_s: float, error: str | None) -> SessionResult:
         import json
@@ -837,6 +842,8 @@ class SessionProcess:
         return self.result
 
     def stop(self, timeout: float = 10.0) -> SessionResult | None:
+        if self.proc.pid is None:  # never started
+            return None
         if self.proc.is_alive():
             with contextlib.suppress(Exception):
                 self.send("stop")
@@ -857,6 +864,9 @@ def ensure_path_writable(path: str | None) -> None:
     p = Path(path)
     if p.is_dir():
         raise UserError(f"--record {p}: is a directory")
+    blocker = next((a for a in p.parents if a.exists() and not a.is_dir()), None)
+    if blocker is not None:
+        raise UserError(f"--record {p}: cannot write: {blocker} is a file, not a directory")
     parent = p.parent if str(p.parent) else Path(".")
     if parent.exists() and not os.access(parent, os.W_OK):
         raise UserError(f"--record {p}: cannot write: permission denied on {parent}")

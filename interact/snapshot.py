@@ -16,10 +16,9 @@ updated about once a second.
 
 from __future__ import annotations
 
-import contextlib
 import json
 from dataclasses import dataclass
-from multiprocessing import resource_tracker, shared_memory
+from multiprocessing import shared_memory
 from typing import Any
 
 import numpy as np
@@ -92,10 +91,7 @@ class SnapshotBuffer:
         self.n, self.d = n_characters, n_devices
         layout, size = _layout(n_characters, n_devices)
         self.shm = shared_memory.SharedMemory(name=name, create=create, size=size)
-        self.owner = create
-        if not create:  # Python < 3.13 tracks attached blocks too; only the owner unlinks
-            with contextlib.suppress(Exception):
-                resource_tracker.unregister(self.shm._name, "shared_memory")
+        self.owner = create  # only the owner unlinks (our spawned child shares its tracker)
         buf = self.shm.buf
         self._hi = np.ndarray((_HEAD_I,), np.int64, buf, 0)
         self._hf = np.ndarray((_HEAD_F,), np.float64, buf, 8 * _HEAD_I)

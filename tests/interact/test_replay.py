@@ -1,0 +1,138 @@
+"""Replay: recordings reproduce their sessions exactly; CSV force logs replay as the sim's push."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from interact.errors import UserError
+from interact.recorder import read_recording
+from interact.replay import CsvOptions, plan_from_csv
+from sim.impacts import surface_point
+from sim.trajectory import read_trajectory
+
+
+def _states(path):
+    """The recorded state channel, keyed by tick (``t`` is wall time in a live session)."""
+    return {m["tick"]: m["characters"] for m in read_recording(path).topic("/characters/state")}
+
+
+def test_random_impacts_session_replays_identically(tmp_path, cli):
+    """Issue point 1: a mock random-impacts session, recorded, replayed twice: identical
+    trajectories, and the replay's state channel is the recorded one."""
+    rec = tmp_path / "session.mcap"
+    r = cli("run", "--headless", "--sim-clock", "--duration", "5", "--characters", "2",
+            "--device", "mock://random-impacts?seed=11&start=0.5&interval=1.5#character=0",
+            "--device", "mock://random-impacts?seed=12&start=1.0&interval=2.0#character=1",
+            "--record", rec, "--quiet")
+    assert r.returncode == 0, r.stderr
+    outs = []
+    for k in range(2):
+        out, again = tmp_path / f"replay{k}.csv", tmp_path / f"replay{k}.mcap"
+        r = cli("replay", rec, "--as-fast-as-possible", "--out", out, "--record", again)
+        assert r.returncode == 0, r.stderr
+        assert "max |dr| 0 m" in r.stdout  # the command's own check against the recording
+        outs.append((out, again))
+    assert outs[0][0].read_bytes() == outs[1][0].read_bytes()
+    recorded, replayed = _states(rec), _states(outs[0][1])
+    assert len(recorded) == 500 and recorded == replayed
+    traj = read_trajectory(outs[0][0])
+    assert len(traj["t"]) == 2 * 501
+    # the impacts happened: forces in the trajectory, both characters moved
+    assert np.abs(traj["fz"]).max() > 50
+    for i in (0, 1):
+        sel = traj["id"] == i
+        moved = np.hypot(traj["x"][sel][-1] - traj["x"][sel][0],
+                         traj["z"][sel][-1] - traj["z"][sel][0])
+        assert moved > 0.05
+
+
+def test_live_recording_replays_to_its_recorded_state(tmp_path, cli):
+    """A wall-clock session (threads, real pacing) replays on the simulated clock to the
+    state it recorded: the same samples at the same ticks give the same world, exactly."""
+    rec = tmp_path / "live.mcap"
+    r = cli("run", "--headless", "--duration", "2.5", "--record", rec, "--quiet",
+            "--device", "mock://random-impacts?seed=3&start=0.3&interval=0.7")
+    assert r.returncode == 0, r.stderr
+    again = tmp_path / "again.mcap"
+    r = cli("replay", rec, "--as-fast-as-possible", "--record", again)
+    assert r.returncode == 0, r.stderr
+    recorded, replayed = _states(rec), _states(again)
+    assert len(recorded) > 200 and recorded == replayed
+    applied = read_recording(again).topic("/forces/applied")
+    assert any(m["characters"] for m in applied)
+
+
+PUSH = 200.0  # N for 0.1 s on the chest: the sim core's "steps back and stays up" push
+
+
+def test_csv_single_push_is_the_sims_push(tmp_path, cli, cfg):
+    """Issue point 2: a CSV force log with one push (world frame, point on the chest)
+    replays into the push `interact simulate --impact` describes: the character steps back
+    with it and stays upright."""
+    p = surface_point(cfg.character, 1.0, 0.0)[0] + [0.0, cfg.character.com_height, 0.0]
+    log = tmp_path / "push.csv"
+    log.write_text("# a push from another lab\nt,fx,fy,fz,px,py,pz\n0,0,0,0,0,0,0\n"
+                   f"1.0,0,0,{-PUSH},{p[0]},{p[1]},{p[2]}\n1.1,0,0,0,0,0,0\n")
+    out, ref = tmp_path / "replay.csv", tmp_path / "sim.csv"
+    r = cli("replay", log, "--as-fast-as-possible", "--out", out, "--duration", "5", "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = cli("simulate", "--impact", f"at=1,force={PUSH},h=1.0,pos=0,dir=0", "--duration", "5",
+            "--out", ref)
+    assert r.returncode == 0, r.stderr
+    a, b = read_trajectory(out), read_trajectory(ref)
+    assert len(a["t"]) == len(b["t"]) == 501
+    for c in ("x", "y", "z", "theta_x", "theta_z"):
+        np.testing.assert_allclose(a[c], b[c], atol=2e-3, err_msg=c)
+    # a row reports the force of the step that ended at its time: the same rows as the sim's
+    np.testing.assert_array_equal(a["fz"], b["fz"])
+    assert np.count_nonzero(a["fz"] == -PUSH) == 10 and np.count_nonzero(a["fz"]) == 10
+    assert -0.4 < a["z"][-1] < -0.2 and abs(a["x"][-1]) < 0.01  # stepped back ~0.3 m
+    assert set(a["state"]) == {"upright"}
+
+
+def test_csv_units_columns_and_frames(tmp_path, cfg):
+    """Their names and units (ms, kN, mm) read as ours; points in S_r when told."""
+    ours = tmp_path / "ours.csv"
+    ours.write_text("t,fx,fy,fz,px,py,pz\n0.5,1,2,-30,0,0.2,0.1\n0.75,0,0,0,0,0,0\n")
+    theirs = tmp_path / "theirs.csv"
+    theirs.write_text("time;Fx;Fy;Fz;X;Y;Z\n500;0.001;0.002;-0.03;0;200;100\n"
+                      "750;0;0;0;0;0;0\n")
+    a = plan_from_csv(ours, cfg, 1, CsvOptions(point_frame="body"))
+    b = plan_from_csv(theirs, cfg, 1, CsvOptions(
+        columns={"t": "time", "fx": "Fx", "fy": "Fy", "fz": "Fz", "px": "X", "py": "Y",
+                 "pz": "Z"}, units={"time": "ms", "force": "kN", "length": "mm"},
+        point_frame="body"))
+    fa, fb = a.devices[0].feed, b.devices[0].feed
+    assert list(fa.due_ns) == list(fb.due_ns) == [500_000_000, 750_000_000]
+    for sa, sb in zip(fa.samples, fb.samples, strict=True):
+        np.testing.assert_allclose(sa["force"], sb["force"])
+        np.testing.assert_allclose(sa["extras"]["point_body"], sb["extras"]["point_body"])
+    assert a.devices[0].route.hold_s == 0.0  # a log's rows hold until the next row
+    assert a.default_duration == pytest.approx(5.75)
+
+
+@pytest.mark.parametrize("text,msg", [
+    ("t,fx,fy,fz\n0,0,0,0\n1.0,0,0,abc\n", r"line 3: column fz: 'abc' is not a number"),
+    ("t,fx,fy,fz\n0,0,0,0\n1.0,0,0\n", r"line 3: 3 fields, the header has 4"),
+    ("t,fx,fy\n0,0,0\n", r"line 1: header lacks column\(s\) fz"),
+    ("t,fx,fy,fz\n1,0,0,0\n0.5,0,0,0\n", r"line 3: t = 0.5 goes back in time"),
+    ("t,fx,fy,fz\n0,0,0,nan\n", r"line 2: column fz: 'nan' is not finite"),
+    ("t,fx,fy,fz,px\n0,0,0,0,1\n", r"give all of px, py, pz or none"),
+])
+def test_csv_bad_rows_are_refused_with_their_line(tmp_path, cfg, text, msg):
+    log = tmp_path / "bad.csv"
+    log.write_text(text)
+    with pytest.raises(UserError, match=msg):
+        plan_from_csv(log, cfg, 1, CsvOptions())
+
+
+def test_replay_refuses_a_bad_log_as_one_line(tmp_path, cli):
+    log = tmp_path / "bad.csv"
+    log.write_text("t,fx,fy,fz\n0,0,0,0\n0.5,1,2,3\n0.6,x,0,0\n")
+    out = tmp_path / "out.csv"
+    r = cli("replay", log, "--as-fast-as-possible", "--out", out)
+    assert r.returncode == 2
+    assert r.stderr.strip() == (f"interact: error: {log}: line 4: column fx: 'x' is not a "
+                                "number")
+    assert not out.exists()
