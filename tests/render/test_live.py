@@ -22,3 +22,13 @@ def test_live_video_takes_a_frame_each_period_of_session_time(tmp_path):
     info = probe_video(out)
     assert info["frames"] == 7 and info["size"] == (128, 96)
 
+
+
+def test_live_video_keeps_session_time_when_drawing_falls_behind(tmp_path):
+    with LiveVideo(tmp_path / "slow.mp4", size=(64, 48), fps=20.0) as video:
+        for t in (0.0, 0.26, 0.31, 1.0):  # snapshots arrive late and unevenly
+            assert video.due(t)
+            video.write(Snapshot(t=t, r=np.array([[0.0, 0.8, 0.0]]),
+                                 quat=np.array([[1.0, 0, 0, 0]])))
+        frames = video.frames
+    assert frames == 21  # one per 50 ms slot from 0 to 1.0 s: the video lasts as long
