@@ -1,4 +1,4 @@
-"""``interact render FILE``: a trajectory drawn headless to an MP4 or to PNG frames."""
+"""``interact render FILE``: a trajectory or a recording drawn headless to MP4 or PNG frames."""
 
 from __future__ import annotations
 
@@ -13,16 +13,17 @@ from interact.errors import UserError
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "render",
-        help="render a trajectory CSV to a video or PNG frames (headless)",
+        help="render a trajectory CSV or a session recording to a video or PNG frames",
         description=(
-            "Render a trajectory (the CSV of `interact simulate` / `interact replay`) "
-            "headless through EGL: --out VIDEO.mp4 for a video, --out DIR/ for numbered PNG "
+            "Render a trajectory (the CSV of `interact simulate` / `interact replay`, or an "
+            "MCAP recording of `interact run --record`) headless through EGL: "
+            "--out VIDEO.mp4 for a video, --out DIR/ for numbered PNG "
             "frames, --sheet FILE.png for a contact sheet of key frames. --camera takes "
             "key=value pairs: azimuth, elevation (deg), distance (m), target (x:y:z), fov "
             "(deg), follow (0/1), e.g. azimuth=90,elevation=20."
         ),
     )
-    p.add_argument("file", metavar="FILE", help="trajectory CSV")
+    p.add_argument("file", metavar="FILE", help="trajectory CSV or session recording (.mcap)")
     p.add_argument("--out", metavar="VIDEO.mp4|DIR/",
                    help="output video (.mp4 .mkv .mov .avi) or folder (default: FILE.mp4)")
     p.add_argument("--size", default="1280x720", metavar="WxH")
