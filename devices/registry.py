@@ -51,6 +51,7 @@ BUILTIN: dict[str, str] = {
     "spacemouse": "devices.drivers.spacemouse:SpaceMouseDevice",
     "godirect": "devices.drivers.godirect:GoDirectDevice",
     "falcon": "devices.drivers.falcon:FalconDevice",
+    "diy-handle": "devices.drivers.diy_handle:DIYHandleDevice",
 }
 
 _runtime: dict[str, type[Device]] = {}

@@ -378,4 +378,7 @@ class FalconDevice(Device):
     def _send_force(self, force: np.ndarray) -> None:
         self._force = np.asarray(force, float).copy()
         if self._dev is not None and not self._force.any():
-            self._write(encode_frame(np.zeros(3), self._byte13()))  # zero goes out now
+            try:
+                self._write(encode_frame(np.zeros(3), self._byte13()))  # zero goes out now
+            except Disconnected:
+                pass  # the reader thread reports the loss

@@ -12,6 +12,7 @@ EMULATORS: dict[str, str] = {
     "ati-serial": "devices.emulators.ati_serial:ATISerialEmulator",
     "ati-netft": "devices.emulators.ati_netft:NetFTEmulator",
     "line": "devices.emulators.line:LineEmulator",
+    "diy-handle": "devices.emulators.diy_handle:DIYHandleEmulator",
 }
 
 
