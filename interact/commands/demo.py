@@ -1,17 +1,18 @@
-"""``interact demo``: the main job on the embedded default — the paper's impacts, headless.
+"""``interact demo``: the main job on the embedded default — the paper's impacts.
 
 Six characters of configs/paper.toml each take one impact of the paper's Figure 9 family
-(weak and strong, straight and off-axis, high and low) from a scripted mock schedule, on
-the simulated clock; the summary says how each reacted.
+(weak and strong, straight and off-axis, high and low) on the simulated clock. Headless, the
+run is rendered to ``out/demo.mp4`` and a contact sheet of key frames, ``out/demo.png``, and a
+summary says how each character reacted.
 """
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-# The characters stand on a 3 x 2 grid (row 0 at z = 0, row 1 behind it at z = +spacing);
+# The characters stand on the config's 3 x 2 grid (row 0 at z = 0, row 1 behind it at +z);
 # pushes that send a character back (-z) go to row 0, the rest to row 1, so no two collide.
-DEMO_SPACING = 3.0
 DEMO_IMPACTS = (
     ("weak push to the chest", "at=1,force=weak,h=1.0,pos=0,dir=0"),
     ("strong push to the chest", "at=1,force=strong,h=1.0,pos=0,dir=0"),
@@ -27,6 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
     p.add_argument("--duration", type=float, default=12.0, metavar="S")
+    p.add_argument("--out", default="out", metavar="DIR", help="where demo.mp4/png go")
+    p.add_argument("--size", default="1280x720", help="video size WIDTHxHEIGHT")
+    p.add_argument("--fps", type=float, default=30.0)
+    p.add_argument("--no-video", action="store_true", help="only simulate and summarise")
     p.set_defaults(func=run)
 
 
@@ -37,12 +42,47 @@ def run(args: argparse.Namespace) -> int:
     specs = [f"{spec},id={i}" for i, (_, spec) in enumerate(DEMO_IMPACTS)]
     world_args = argparse.Namespace(config=args.config, dt=None, characters=len(specs),
                                     duration=args.duration, impact=specs)
-    cfg, world = build_world(world_args, spacing=DEMO_SPACING)
-    summary = scenario.run(world, args.duration)
+    cfg, world = build_world(world_args)
+    states, forces, points = [], [], []
+
+    def keep(w, s):
+        states.append(s)
+        forces.append(w.applied_force.copy())
+        points.append(w.applied_point.copy())
+
+    summary = scenario.run(world, args.duration, sample_every=10, on_sample=keep)
     print(f"interact demo: {len(specs)} characters of {cfg.source}, {args.duration:g} s "
           "simulated, one impact each at t = 1 s")
     for (label, spec), line, seen in zip(DEMO_IMPACTS, summary.lines(), summary.states_seen,
                                          strict=True):
         print(f"  {label} ({spec})")
         print(f"    {line}; went through: {', '.join(sorted(seen))}")
+    if not args.no_video:
+        _render(args, states, forces, points)
     return 0
+
+
+def _render(args: argparse.Namespace, states, forces, points) -> None:
+    import math
+
+    import numpy as np
+
+    from interact.errors import UserError
+    from render.camera import Camera
+    from render.offscreen import parse_size
+    from render.snapshot import KeyframePoser
+    from render.trajectory import Trajectory, contact_sheet, render_trajectory
+
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot create: {exc.strerror}") from None
+    traj = Trajectory.from_states(states, np.stack(forces), np.stack(points), source="demo")
+    video = out / "demo.mp4"
+    # From the front-left and a little above: the pushes run mostly along z.
+    camera = Camera(azimuth=math.radians(55.0), elevation=math.radians(18.0))
+    frames = render_trajectory(traj, video, size=parse_size(args.size), fps=args.fps,
+                               camera=camera, pose_fn=KeyframePoser())
+    sheet = contact_sheet(traj, out / "demo.png", camera=camera, pose_fn=KeyframePoser())
+    print(f"wrote {video} ({frames} frames) and {sheet}")

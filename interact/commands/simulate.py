@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def build_world(args: argparse.Namespace, spacing: float | None = None):
+def build_world(args: argparse.Namespace):
     """The config, world and impacts that ``simulate`` and ``demo`` share, validated."""
     from sim.config import load_sim_config
     from sim.impacts import parse_impact
@@ -42,8 +42,6 @@ def build_world(args: argparse.Namespace, spacing: float | None = None):
         if not 1e-5 <= args.dt <= 0.02:
             raise UserError(f"--dt {args.dt:g}: must be between 1e-05 and 0.02 s")
         cfg = replace(cfg, world=replace(cfg.world, dt=args.dt))
-    if spacing is not None:
-        cfg = replace(cfg, world=replace(cfg.world, spacing=spacing))
     if args.characters < 1:
         raise UserError(f"--characters {args.characters}: must be at least 1")
     if not args.duration > 0:
