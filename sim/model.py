@@ -7,7 +7,8 @@ lets the controller address them as contiguous slices.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -19,6 +20,18 @@ _FLOOR_QUAT = "0.70710678 -0.70710678 0 0"
 
 # Collision bits: characters never collide with each other unless the config asks.
 _CHAR_BIT, _FLOOR_BIT = 2, 1
+_PROXY_BIT = 4  # haptic proxies touch characters and objects (the floor if asked), not each other
+
+
+@dataclass(frozen=True)
+class ProxyBody:
+    """A haptic proxy (sim/coupling.py): a weightless sphere a handle drives."""
+
+    radius: float = 0.05
+    mass: float = 0.5
+    position: tuple[float, float, float] = (0.0, 1.0, 0.5)
+    friction: float = 0.3
+    collide_floor: bool = False
 
 
 @dataclass(frozen=True)
@@ -30,6 +43,7 @@ class ModelLayout:
     char_geoms: np.ndarray  # (N, G) geom ids of each character's collision geoms
     object_body: np.ndarray  # (K,) body ids of extra objects, config order
     floor_geom: int  # -1 without a floor
+    proxy_body: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (H,)
 
 
 def character_start_positions(cfg: SimConfig, n: int) -> np.ndarray:
@@ -44,8 +58,8 @@ def character_start_positions(cfg: SimConfig, n: int) -> np.ndarray:
     return pos
 
 
-def build_mjcf(cfg: SimConfig, n_characters: int) -> str:
-    """The MJCF XML of the whole world."""
+def build_mjcf(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] = ()) -> str:
+    """The MJCF XML of the whole world; proxies come last, after the objects."""
     ch = cfg.character
     mu = cfg.floor.friction
     contacts = cfg.world.character_contacts
@@ -94,12 +108,24 @@ def build_mjcf(cfg: SimConfig, n_characters: int) -> str:
             f' conaffinity="{_CHAR_BIT | _FLOOR_BIT}"/>',
             "</body>",
         ]
+    for i, pr in enumerate(proxies):
+        x, y, z = pr.position
+        aff = _CHAR_BIT | (_FLOOR_BIT if pr.collide_floor else 0)
+        parts += [
+            f'<body name="proxy{i}" pos="{x!r} {y!r} {z!r}" gravcomp="1">',
+            "<freejoint/>",
+            f'<geom name="proxy{i}" type="sphere" size="{pr.radius!r}" mass="{pr.mass!r}"'
+            f' friction="{pr.friction!r} 0.005 0.0001" contype="{_PROXY_BIT}"'
+            f' conaffinity="{aff}"/>',
+            "</body>",
+        ]
     parts += ["</worldbody>", "</mujoco>"]
     return "\n".join(parts)
 
 
-def build_model(cfg: SimConfig, n_characters: int) -> tuple[mujoco.MjModel, ModelLayout]:
-    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, n_characters))
+def build_model(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] = ()
+                ) -> tuple[mujoco.MjModel, ModelLayout]:
+    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, n_characters, proxies))
     char_body = np.array(
         [model.body(f"char{i}").id for i in range(n_characters)], dtype=np.int64
     )
@@ -110,5 +136,7 @@ def build_model(cfg: SimConfig, n_characters: int) -> tuple[mujoco.MjModel, Mode
     ).reshape(n_characters, 2)
     object_body = np.array([model.body(f"obj_{o.name}").id for o in cfg.objects], dtype=np.int64)
     floor = model.geom("floor").id if cfg.world.floor else -1
-    layout = ModelLayout(n_characters, char_body, char_geoms, object_body, floor)
+    proxy_body = np.array([model.body(f"proxy{i}").id for i in range(len(proxies))],
+                          dtype=np.int64)
+    layout = ModelLayout(n_characters, char_body, char_geoms, object_body, floor, proxy_body)
     return model, layout

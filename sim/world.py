@@ -15,7 +15,7 @@ from sim.ai import CharacterAI
 from sim.config import SimConfig
 from sim.controller import Controller, Kinematics
 from sim.impacts import Impact, impact_geometry, impact_problem
-from sim.model import build_model
+from sim.model import ProxyBody, build_model
 from sim.state import UPRIGHT, CharacterState, rigid_body_angles
 
 CONTACT_TOLERANCE = 0.03  # m: soles this close to the floor count as standing on it
@@ -23,12 +23,14 @@ _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
 
 
 class World:
-    def __init__(self, cfg: SimConfig, n_characters: int = 1) -> None:
+    def __init__(self, cfg: SimConfig, n_characters: int = 1,
+                 proxies: tuple[ProxyBody, ...] = ()) -> None:
         if n_characters < 1:
             raise ValueError("a world needs at least one character")
         self.cfg = cfg
         self.n = n_characters
-        self.model, self.layout = build_model(cfg, n_characters)
+        # proxies: haptic proxy bodies after the objects, driven by sim.coupling
+        self.model, self.layout = build_model(cfg, n_characters, proxies)
         self.data = mujoco.MjData(self.model)
         n = n_characters
         # Characters are bodies 1..N and own the first N free joints: take views once.
