@@ -1,0 +1,180 @@
+"""Faults: a device that vanishes and returns, a device that floods, a loop that stalls, a disk
+that fills up. The session goes on (or ends cleanly with what it had), and says what happened."""
+
+from __future__ import annotations
+
+import os
+import resource
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from interact.recorder import read_recording
+from interact.session import DeviceEntry, Session, SessionOptions
+
+
+def _start_emulator(link: str, repo) -> subprocess.Popen:
+    """``interact emulate bota`` in its own process, ready once it prints its port."""
+    p = subprocess.Popen([sys.executable, "-m", "interact", "emulate", "bota", "--link", link],
+                         cwd=repo, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    line = p.stdout.readline()
+    assert "bota emulator on" in line, line
+    return p
+
+
+def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
+    """Issue point 3: a Bota sensor (its emulator on a pty, in another process) in a
+    real-time session: its forces reach the world; SIGKILL of the emulator does not stop the
+    session, the recording marks the gap, and a restarted emulator is reconnected."""
+    link = str(tmp_path / "ttyBOTA")
+    emu = _start_emulator(link, repo)
+    rec = tmp_path / "serial.mcap"
+    opts = SessionOptions(sim=cfg, clock="wall", duration=4.0, record=str(rec), devices=[
+        DeviceEntry(f"bota://{link}?sinc=100")])
+    session = Session(opts)
+    timeline = {}
+
+    def kill_and_restart():
+        nonlocal emu
+        time.sleep(1.2)
+        emu.kill()  # SIGKILL: the pty's far end is gone
+        emu.wait()
+        timeline["killed"] = time.perf_counter_ns() - session.t0_ns
+        time.sleep(1.0)
+        emu = _start_emulator(link, repo)
+        timeline["restarted"] = time.perf_counter_ns() - session.t0_ns
+
+    t = threading.Thread(target=kill_and_restart)
+    t.start()
+    try:
+        result = session.run()
+    finally:
+        t.join()
+        emu.terminate()
+        emu.wait(5)
+    assert result.stop_reason == "duration" and result.error is None
+    assert result.ticks > 3500  # the loop kept running through the gap
+    dev = result.devices[0]
+    assert dev["disconnects"] == 1 and dev["reconnects"] == 1 and dev["applied"] > 1000
+    r = read_recording(rec)
+    events = {e["kind"]: e for e in r.topic("/session/events") if e.get("device") == 0}
+    gone, back = events["disconnected"], events["reconnected"]
+    assert abs(gone["t"] * 1e9 - timeline["killed"]) < 0.3e9
+    assert back["t"] * 1e9 > timeline["restarted"] and back["gap_s"] > 0.9
+    samples = r.topic("/devices/0/samples")
+    ticks = np.array([s["tick"] for s in samples])
+    assert np.count_nonzero(ticks < gone["tick"]) > 300
+    assert np.count_nonzero(ticks > back["tick"]) > 300
+    assert not np.any((ticks > gone["tick"]) & (ticks < back["tick"]))  # the gap is empty
+    # the forces reach the world: each applied force is the newest valid sample's, held
+    last: dict[int, list[float]] = {}
+    for s in samples:
+        if s["valid"]:
+            last[s["tick"]] = s["force"]
+    checked = 0
+    held = None
+    applied = {m["tick"]: m for m in r.topic("/forces/applied")}
+    for tick in range(max(applied) + 1):
+        held = last.get(tick, held)
+        if tick in applied and held is not None:
+            routes = applied[tick]["routes"]
+            if gone["tick"] <= tick < back["tick"]:
+                assert routes == []  # released while the sensor is gone
+            elif routes:
+                assert routes[0]["force"] == held
+                checked += 1
+    assert checked > 2000
+    assert np.abs(np.array(list(last.values()))[:, 2]).max() > 5  # Fz ~ 10 N: a real signal
+
+
+def test_flooding_device_is_bounded_and_counted(cfg):
+    """A device faster than the loop: its queue never grows past its bound, drops are
+    counted, the newest sample is still applied, and the loop keeps time."""
+    # 20 samples arrive per 1 ms tick; the device holds at most 8 between polls
+    opts = SessionOptions(sim=cfg, clock="wall", duration=1.5, devices=[
+        DeviceEntry("mock://constant?rate=20000&queue=8&force=0,0,-5")])
+    peak = [0]
+
+    def watch(s):
+        peak[0] = max(peak[0], len(s.devices[0].queue))
+
+    result = Session(opts, on_tick=watch).run()
+    dev = result.devices[0]
+    assert peak[0] <= 8
+    assert dev["dropped"] > 0.4 * dev["samples"] > 10_000  # most are dropped, and counted
+    assert dev["applied"] > 0.9 * result.ticks  # the newest one still acts every tick
+    assert result.stop_reason == "duration" and result.ticks > 1400
+
+
+def test_flood_recording_keeps_the_applied_sample(tmp_path, cfg):
+    """More samples per tick than ``max_samples_per_tick``: the extra are counted as not
+    recorded, but the one the router applied is always written (so replay holds it too)."""
+    rec = tmp_path / "flood.mcap"
+    opts = SessionOptions(sim=cfg, clock="sim", speed=None, duration=0.2, record=str(rec),
+                          devices=[DeviceEntry("mock://sine?rate=100000&amplitude=0,0,50")])
+    result = Session(opts).run()
+    assert result.devices[0]["not_recorded"] > 0
+    per_tick: dict[int, list] = {}
+    for s in read_recording(rec).topic("/devices/0/samples"):
+        per_tick.setdefault(s["tick"], []).append(s)
+    assert max(len(v) for v in per_tick.values()) == 50
+    applied = {m["tick"]: m["routes"][0]["force"] for m in
+               read_recording(rec).topic("/forces/applied") if m["routes"]}
+    for tick, force in applied.items():
+        assert per_tick[tick][-1]["force"] == force
+
+
+def test_overrun_policy_catches_up_then_drops(tmp_path, cfg):
+    """A 60 ms stall: up to max_catchup late ticks run back to back, the rest are dropped
+    and counted, an overrun event is recorded, and the loop is on time again afterwards."""
+    rec = tmp_path / "stall.mcap"
+    opts = SessionOptions(sim=cfg, clock="wall", duration=1.5, record=str(rec))
+    stalled = []
+
+    def stall(s):
+        if s.tick == 500 and not stalled:
+            stalled.append(True)
+            time.sleep(0.06)
+
+    result = Session(opts, on_tick=stall).run()
+    lp = result.loop
+    assert 40 <= lp["dropped"] <= 60 and lp["overrun_events"] >= 1
+    assert result.ticks + lp["dropped"] in range(1480, 1502)
+    assert result.steps == result.ticks
+    ev = [e for e in read_recording(rec).topic("/session/events") if e["kind"] == "overrun"]
+    assert ev and "ticks dropped" in ev[0]["message"]
+
+
+def test_disk_full_mid_session_ends_cleanly(tmp_path, repo):
+    """The recording hits the file size limit (EFBIG, as ENOSPC would): a one-line error,
+    the session stops cleanly, and the file holds what was written before."""
+    rec = tmp_path / "full.mcap"
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, 60_000))
+
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    r = subprocess.run([sys.executable, "-m", "interact", "run", "--headless", "--quiet",
+                        "--duration", "20", "--device", "mock://sine?amplitude=0,0,20",
+                        "--record", str(rec)], cwd=repo, capture_output=True, text=True,
+                       timeout=60, preexec_fn=limit, env=env)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "File too large" in lines[0] and str(rec) in lines[0]
+    got = read_recording(rec)
+    assert got.truncated and len(got.topic("/devices/0/samples")) > 100
+
+
+def test_unwritable_recording_path_is_refused_at_start(tmp_path, cli):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = cli("run", "--headless", "--sim-clock", "--duration", "1", "--record",
+            blocker / "x.mcap")
+    assert r.returncode == 2
+    assert r.stderr.strip() == (f"interact: error: --record {blocker / 'x.mcap'}: cannot "
+                                f"write: {blocker} is a file, not a directory")

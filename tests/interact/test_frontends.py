@@ -1,0 +1,61 @@
+"""What looks at a running session: the window (under Xvfb), a live video, the benchmark."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from interact.recorder import read_recording
+
+
+def test_run_opens_the_window_when_a_display_exists(tmp_path, repo):
+    """With a display and no --headless, `interact run` draws the session in the renderer's
+    window (this process) while the loop runs in its own; the mouse device is added."""
+    xvfb_run = shutil.which("xvfb-run")
+    if xvfb_run is None:
+        pytest.skip("no xvfb-run (./dev.sh installs xvfb)")
+    rec = tmp_path / "window.mcap"
+    r = subprocess.run([xvfb_run, "-a", "-s", "-screen 0 800x600x24", sys.executable, "-m",
+                        "interact", "run", "--duration", "2.5", "--record", str(rec),
+                        "--device", "mock://impacts?t=0.5&magnitude=strong"],
+                       cwd=repo, capture_output=True, text=True, timeout=90)
+    assert r.returncode == 0, r.stderr
+    assert "stopped: duration" in r.stdout
+    got = read_recording(rec)
+    devices = json.loads(got.session["devices"])
+    assert [d["url"] for d in devices] == ["mock://impacts?t=0.5&magnitude=strong",
+                                           "mouse://default"]
+    assert len(got.topic("/forces/applied")) >= 100
+
+
+def test_run_headless_video(tmp_path, cli):
+    from render.offscreen import probe_video
+
+    out = tmp_path / "live.mp4"
+    r = cli("run", "--headless", "--video", out, "--duration", "1.5", "--quiet",
+            "--device", "mock://impacts?t=0.5&magnitude=strong")
+    assert r.returncode == 0, r.stderr
+    info = probe_video(out)
+    assert 75 <= info["frames"] <= 92 and info["size"] == (1280, 720)
+
+
+def test_bench_loop_json(repo):
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    r = subprocess.run([sys.executable, "-m", "interact", "bench", "loop", "--seconds", "1",
+                        "--json"], cwd=repo, capture_output=True, text=True, timeout=120,
+                       env=env)
+    assert r.returncode == 0, r.stderr
+    result = json.loads(r.stdout)
+    assert set(result) == {"idle", "rendering"}
+    for run in result.values():
+        assert set(run) == {"period_us", "lateness_us", "overruns", "device_latency_us"}
+        assert set(run["period_us"]) == {"p50", "p99", "max"}
+        assert set(run["lateness_us"]) == {"p99"}
+        assert set(run["device_latency_us"]) == {"p50", "p99"}
+        assert 900 < run["period_us"]["p50"] < 1100
+        assert 0 < run["device_latency_us"]["p50"] < 20_000

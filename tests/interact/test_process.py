@@ -1,0 +1,94 @@
+"""The session in its own process: shared-memory snapshots, commands, and mouse pokes from
+the window's process reaching the character (render.mouse feeds over a queue)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from interact.recorder import read_recording
+from interact.session import DeviceEntry, SessionOptions, SessionProcess
+from interact.snapshot import SnapshotBuffer
+from render.mouse import Poke
+from sim.state import CharacterState
+
+
+def _until(fn, timeout: float = 5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = fn()
+        if v:
+            return v
+        time.sleep(0.005)
+    raise AssertionError("timed out")
+
+
+def test_snapshot_buffer_round_trip():
+    buf = SnapshotBuffer(2, 1)
+    other = SnapshotBuffer(2, 1, name=buf.name, create=False)
+    try:
+        assert other.read() is None  # nothing published yet
+        z = np.zeros((2, 3))
+        st = CharacterState(time=1.5, r=np.array([[1.0, 0.8, 0], [3, 0.8, 0]]), rdot=z,
+                            theta=z + 0.1, theta_dot=z, quat=np.tile([1.0, 0, 0, 0], (2, 1)),
+                            rot=np.tile(np.eye(3), (2, 1, 1)), omega=z,
+                            state=np.array([0, 2]), behavior=np.array([0, 1]))
+        buf.publish(tick=1500, sim_time=1.5, state=st, force=z + [0, 0, -5], point=z,
+                    connected=np.array([True]), device_rate_hz=np.array([1000.0]),
+                    route_force=np.zeros((1, 3)), route_point=np.zeros((1, 3)),
+                    route_character=np.array([1]), route_active=np.array([False]),
+                    loop_rate_hz=999.5, lateness_p99_us=12.0, overruns=3, paused=False,
+                    status={"devices": [{"name": "mock://x"}]})
+        s = other.read()
+        assert s.tick == 1500 and s.sim_time == 1.5 and s.overruns == 3 and s.running
+        np.testing.assert_array_equal(s.r, st.r)
+        assert s.state.tolist() == [0, 2] and s.force[1, 2] == -5
+        assert s.status["devices"][0]["name"] == "mock://x"
+        buf.mark_stopped()
+        assert not other.read().running
+    finally:
+        other.close()
+        buf.close()
+
+
+def test_session_process_snapshots_commands_and_mouse(tmp_path, cfg):
+    rec = tmp_path / "mouse.mcap"
+    opts = SessionOptions(sim=cfg, n_characters=2, clock="wall", duration=20.0,
+                          record=str(rec), devices=[DeviceEntry("mouse://default")])
+    proc = SessionProcess(opts, feeds=["default"]).start()
+    try:
+        first = _until(proc.snapshot)
+        # the frequency counter reads after the first second
+        later = _until(lambda: (s := proc.snapshot()) and s.loop_rate_hz > 0 and s)
+        assert later.sim_time > first.sim_time and 900 < later.loop_rate_hz < 1100
+        assert later.status["devices"][0]["name"] == "mouse://default"
+        assert not later.force.any()
+        # a poke on character 1's chest, as the window's Poker sends it
+        q = proc.feed_queue("default")
+        q.put(Poke(time.perf_counter_ns(), 1, (0.0, 0.3, 0.12), (0.0, 0.0, -40.0)))
+        pushed = _until(lambda: (s := proc.snapshot()) and s.force[1, 2] == -40.0 and s)
+        assert not pushed.force[0].any()
+        np.testing.assert_allclose(pushed.point[1][[0, 2]], pushed.r[1][[0, 2]] + [0, 0.12],
+                                   atol=0.02)
+        q.put(Poke(time.perf_counter_ns(), 1, (0.0, 0.3, 0.12), (0.0, 0.0, 0.0)))  # release
+        _until(lambda: (s := proc.snapshot()) and not s.force.any())
+        # pause: the loop runs on, the world does not; resume
+        proc.send("pause")
+        paused = _until(lambda: (s := proc.snapshot()) and s.paused and s)
+        time.sleep(0.1)
+        still = proc.snapshot()
+        assert still.tick > paused.tick + 50 and still.sim_time == paused.sim_time
+        proc.send("resume")
+        _until(lambda: (s := proc.snapshot()) and s.sim_time > still.sim_time)
+        result = proc.stop()
+    finally:
+        proc.close()
+    assert result.stop_reason == "stop command"
+    assert result.steps < result.ticks  # the paused ticks did not step the world
+    r = read_recording(rec)
+    pokes = [s for s in r.topic("/devices/0/samples") if s["valid"]]
+    assert len(pokes) == 2 and pokes[0]["extras"] == {
+        "character": 1, "point_body": [0.0, 0.3, 0.12], "frame": "world"}
+    commands = [e["message"] for e in r.topic("/session/events") if e["kind"] == "command"]
+    assert commands == ["pause", "resume"]

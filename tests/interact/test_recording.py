@@ -1,0 +1,140 @@
+"""Recordings: channels with schemas, clean closes on SIGINT/SIGTERM, little lost on SIGKILL,
+and the export / plot commands that make a session readable."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from interact.recorder import read_recording
+from interact.replay import plan_from_mcap
+
+TOPICS = {"/devices/0/samples", "/forces/applied", "/forces/feedback", "/characters/state",
+          "/session/events", "/session/loop"}
+
+
+def _live(repo, rec, *extra: str) -> subprocess.Popen:
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "interact", "run", "--headless", "--quiet", "--duration", "30",
+         "--device", "mock://impacts?t=0.5&repeat=0.5&count=0&magnitude=weak", "--record",
+         str(rec), *extra], cwd=repo, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+
+
+def _wait_recording(rec, seconds: float) -> None:
+    """Until the file has data and the session has run about ``seconds``."""
+    deadline = time.monotonic() + 30
+    while not (rec.exists() and rec.stat().st_size > 2000):
+        assert time.monotonic() < deadline, "the session never started recording"
+        time.sleep(0.05)
+    time.sleep(seconds)
+
+
+def test_sigkill_loses_at_most_about_100_ms(tmp_path, repo):
+    """Issue point 4: SIGKILL mid-recording leaves a file that reads back to within about
+    100 ms of the kill (chunks are closed and flushed every 50 ms)."""
+    rec = tmp_path / "killed.mcap"
+    p = _live(repo, rec)
+    _wait_recording(rec, 1.5)
+    killed_at = time.time_ns()
+    p.send_signal(signal.SIGKILL)
+    p.wait(10)
+    r = read_recording(rec)
+    assert r.truncated and "interact.end" not in r.metadata
+    lost_ms = (killed_at - r.end_log_ns) / 1e6
+    assert -5 < lost_ms < 100, lost_ms
+    state = r.topic("/characters/state")
+    assert len(state) > 100 and len(r.topic("/devices/0/samples")) > 1000
+    # a cut-short recording still replays, up to its last tick
+    plan = plan_from_mcap(rec)
+    assert plan.ticks >= state[-1]["tick"] + 1
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_sigint_close_the_recording_cleanly(tmp_path, repo, sig):
+    rec = tmp_path / "stopped.mcap"
+    p = _live(repo, rec)
+    _wait_recording(rec, 0.7)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=20)
+    assert p.returncode == 0, err
+    r = read_recording(rec)
+    assert not r.truncated
+    end = r.metadata["interact.end"]
+    assert end["stop_reason"] == sig.name and int(end["ticks"]) > 500
+    last = r.topic("/session/events")[-1]
+    assert last["kind"] == "stopped" and last["message"] == sig.name
+
+
+def test_channels_schemas_and_metadata(tmp_path, cli, repo):
+    rec = tmp_path / "s.mcap"
+    r = cli("run", "--headless", "--sim-clock", "--duration", "1.2", "--quiet", "--record",
+            rec, "--device", "mock://impacts?t=0.5&magnitude=strong#h=1.0")
+    assert r.returncode == 0, r.stderr
+    from mcap.reader import make_reader
+
+    with rec.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert set(channels) == TOPICS
+        for c in channels.values():
+            schema = summary.schemas[c.schema_id]
+            assert c.message_encoding == "json" and schema.encoding == "jsonschema"
+            props = json.loads(schema.data)["properties"]
+            for _, _, msg in reader.iter_messages(topics=[c.topic]):
+                obj = json.loads(msg.data)
+                assert set(json.loads(schema.data)["required"]) <= set(obj)
+                assert set(obj) - {"extras", "gap_s", "t_event", "t0_perf_ns", "scheduling",
+                                   "ticks", "steps", "t", "tick", "sim_time"} <= set(props)
+                break
+        assert channels["/devices/0/samples"].metadata["device"].startswith("mock://impacts")
+    meta = read_recording(rec).session
+    assert meta["config_toml"] == (repo / "configs" / "paper.toml").read_text()
+    assert json.loads(meta["versions"])["mujoco"]
+    dev = json.loads(meta["devices"])[0]
+    assert dev["route"] == {"character": 0, "h": 1.0, "pos_deg": 0.0, "hold_s": 0.25,
+                            "torque": False, "frame": "world"}
+    sample = read_recording(rec).topic("/devices/0/samples")[550]
+    assert {"t", "t_arrival_ns", "t_device", "tick", "t_loop", "valid", "force"} <= set(sample)
+    assert sample["extras"]["impact"] == 0
+
+
+def test_export_and_plot(tmp_path, cli):
+    rec = tmp_path / "s.mcap"
+    r = cli("run", "--headless", "--sim-clock", "--duration", "3", "--quiet", "--record", rec,
+            "--characters", "2", "--device", "mock://impacts?t=0.5&magnitude=strong#character=1")
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "csv"
+    r = cli("export", rec, "--csv", out)
+    assert r.returncode == 0, r.stderr
+    files = {p.name for p in out.iterdir()}
+    assert files == {"devices_0_samples.csv", "forces_applied.csv", "characters_state.csv",
+                     "session_events.csv"}
+    with (out / "characters_state.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 300  # one row per character per state sample
+    assert {"tick", "character.id", "character.r.x", "character.theta.z",
+            "character.quat.w", "character.state"} <= set(rows[0])
+    with (out / "forces_applied.csv").open() as f:
+        pushed = [r for r in csv.DictReader(f) if r.get("character.id") == "1"]
+    assert len(pushed) == 100 and float(pushed[0]["character.force.z"]) < -500
+    png = tmp_path / "s.png"
+    r = cli("plot", rec, "--out", png)
+    assert r.returncode == 0, r.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    # a trajectory CSV plots too
+    traj = tmp_path / "t.csv"
+    assert cli("replay", rec, "--as-fast-as-possible", "--out", traj, "--quiet").returncode == 0
+    r = cli("plot", traj)
+    assert r.returncode == 0 and (tmp_path / "t.png").stat().st_size > 20_000
+    r = cli("plot", tmp_path / "nothing.mcap")
+    assert r.returncode == 2 and "no such file" in r.stderr
