@@ -13,6 +13,7 @@ import os
 import time
 from typing import Any
 
+from interact.errors import UserError
 from interact.session import DeviceEntry, SessionOptions, SessionProcess, SessionResult
 from interact.snapshot import Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
@@ -66,18 +67,21 @@ def with_mouse(opts: SessionOptions) -> SessionOptions:
     return replace(opts, devices=[*opts.devices, DeviceEntry(MOUSE_URL)])
 
 
-def run_windowed(opts: SessionOptions) -> SessionResult | None:
-    """The session in a child process, the window here; returns when either ends."""
+def run_windowed(opts: SessionOptions, mouse: bool = True) -> SessionResult | None:
+    """The session in a child process, the window here; returns when either ends.
+    ``mouse``: add the ``mouse://`` device (not for replays, which replay what was recorded)."""
     from render.mouse import PokeFeed, Poker
     from render.snapshot import SceneBuilder
     from render.window import Window
 
-    opts = with_mouse(opts)
+    if mouse:
+        opts = with_mouse(opts)
     feeds = sorted({e.url.split("://", 1)[1].split("?")[0] or "default"
                     for e in opts.devices if e.url.startswith("mouse://")})
     proc = SessionProcess(opts, feeds=feeds).start()
     try:
-        poker = Poker(PokeFeed(proc.feed_queue(feeds[0])))
+        local = PokeFeed()  # pokes nobody routes (no mouse device) are drained and dropped
+        poker = Poker(PokeFeed(proc.feed_queue(feeds[0])) if feeds else local)
         with Window(builder=SceneBuilder(pose_fn=_pose_fn()), poker=poker,
                     title="interact run") as win:
             paused = slow = False
@@ -87,6 +91,7 @@ def run_windowed(opts: SessionOptions) -> SessionResult | None:
                 snap = proc.snapshot()
                 if snap is not None:
                     win.draw(render_snapshot(snap))
+                local.drain()
                 for e in win.events():
                     if e == "pause":
                         paused = not paused
@@ -101,9 +106,10 @@ def run_windowed(opts: SessionOptions) -> SessionResult | None:
                 delay = period - (time.perf_counter() - t)
                 if delay > 0:
                     time.sleep(delay)
-        return proc.stop()
     finally:
+        result = proc.stop()  # also on Ctrl-C here: the child closes its recording
         proc.close()
+    return _checked(proc, result)
 
 
 def run_video(opts: SessionOptions, path: str) -> SessionResult | None:
@@ -119,6 +125,13 @@ def run_video(opts: SessionOptions, path: str) -> SessionResult | None:
                     video.write(render_snapshot(snap))
                 else:
                     time.sleep(0.002)
-        return proc.wait()
     finally:
+        result = proc.stop()
         proc.close()
+    return _checked(proc, result)
+
+
+def _checked(proc: SessionProcess, result: SessionResult | None) -> SessionResult | None:
+    if result is None and proc.error:
+        raise UserError(proc.error)
+    return result
