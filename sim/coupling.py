@@ -23,8 +23,8 @@ time (the saturated spring is conservative, and the clamp is monotone). Sampling
 can create energy. A passivity observer (Hannaford and Ryu, 2002) watches the coupling as
 a two-port: the energy that flowed in, the sum of F . (d(k+1) - d(k)) with d the spring's
 stretch, minus the change of the spring's stored energy, must not go negative. When it
-does, the passivity controller adds damping along the measured rate of the stretch on the
-next step, sized to dissipate exactly that deficit (bounded for stability). So the
+does, the passivity controller adds damping on the relative velocity for the next step,
+sized to dissipate exactly that deficit (bounded for stability). So the
 coupling never gives the proxy, the bodies it touches and the handle more energy than it
 received.
 
@@ -173,7 +173,7 @@ class VirtualCoupling:
         self._prev_target = self.target.copy()
         self._was_active = np.zeros(h, bool)
         self._pc_damping = np.zeros(h)
-        self._pc_rate = np.zeros((h, 3))
+        self._pc_velocity = np.zeros((h, 3))
 
     # ------------------------------------------------------------------ inputs
     def set_handle(self, i: int, position: Sequence[float], velocity: Sequence[float] | None
@@ -237,21 +237,19 @@ class VirtualCoupling:
                                             self.observed_energy)
             step = delta - self._prev_delta
             self.dissipated_by_pc += np.where(both, self._pc_damping * np.einsum(
-                "ij,ij->i", self._pc_rate, step), 0.0)
+                "ij,ij->i", self._pc_velocity, step), 0.0)
         self.observed_energy = np.where(on & ~self._was_active, 0.0, self.observed_energy)
         force = self.stiffness[:, None] * delta + self.damping[:, None] * rel_v
-        # the controller: damping along the measured rate of the spring's stretch (what the
-        # observer integrates, whatever velocity the handle reports), sized to dissipate the
-        # observed deficit over the next step
-        rate = np.where(both[:, None], (delta - self._prev_delta) / self.world.dt, 0.0)
-        speed2 = np.einsum("ij,ij->i", rate, rate)
+        # the controller: more damping on the relative velocity, sized to dissipate the
+        # observed deficit over the next step (a damper: it can only take energy out)
+        speed2 = np.einsum("ij,ij->i", rel_v, rel_v)
         deficit = np.where(self.passivity & on, np.maximum(-self.observed_energy, 0.0), 0.0)
         with np.errstate(divide="ignore", invalid="ignore"):
             alpha = np.where(deficit > 0, deficit / (self.world.dt * speed2), 0.0)
         alpha = np.minimum(np.nan_to_num(alpha, nan=0.0, posinf=0.0), self._pc_max)
         self._pc_damping = alpha
-        self._pc_rate = rate
-        force += alpha[:, None] * rate
+        self._pc_velocity = rel_v
+        force += alpha[:, None] * rel_v
         norm = np.linalg.norm(force, axis=1)
         over = norm > self.max_force
         force[over] *= (self.max_force[over] / norm[over])[:, None]
