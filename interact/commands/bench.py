@@ -30,6 +30,10 @@ TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
         ("--frames", {"type": int, "default": 50_000, "help": "frames per protocol"}),
         ("--chunk", {"type": int, "default": 4096, "help": "bytes per read"}),
     )),
+    "haptics": ("interact.bench_haptics", "coupling cost per step, Falcon kinematics per "
+                "sample, HID/serial handle decoders", (
+                    ("--seconds", {"type": float, "default": 0.5, "help": "time per measurement"}),
+                )),
     "loop": ("interact.bench_loop", "the 1 kHz loop's timing and device-to-world latency, idle "
              "and while rendering", (
                  ("--seconds", {"type": float, "default": 10.0, "help": "time per run"}),
