@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     enc = np.round(kin.angle_to_encoder(theta))
     angles = kin.encoder_to_angle(enc)
     frame = falcon_frame(enc.astype(np.int64), 0x70)
-    fk_hz = _rate(lambda: kin.forward(angles, p + 2e-5, tol=1e-7), s)
+    fk_hz = _rate(lambda: kin.forward(angles, p + 2e-5, tol=1e-6), s)  # as the driver
     cmd_hz = _rate(lambda: kin.motor_commands(p, np.array([1.0, 2.0, 3.0])), s)
     decode_hz = _rate(lambda: decode_frame(frame), s)
 

@@ -357,7 +357,7 @@ class FalconDevice(Device):
             self._v[:] = 0.0
         self.buttons, self.homed = status & 0xF, homed
         t_ns = self.clock.now_ns()
-        p, ok = kin.forward(kin.encoder_to_angle(self.encoders), self._p, tol=1e-7)
+        p, ok = kin.forward(kin.encoder_to_angle(self.encoders), self._p, tol=1e-6)
         ok = bool(ok)
         if ok:
             if self._t_prev is not None:

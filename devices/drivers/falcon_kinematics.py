@@ -55,7 +55,7 @@ def _legs(p: np.ndarray) -> tuple[np.ndarray, ...]:
     x, y, z = p[..., 0:1], p[..., 1:2], p[..., 2:3]
     pu = x * _COS + y * _SIN - R
     pv = y * _COS - x * _SIN - S
-    pw = np.broadcast_to(z, pu.shape)
+    pw = z  # (..., 1): broadcasts against the legs
     cos3 = (pv + F_OFF) / B
     sin3 = np.sqrt(1.0 - cos3 * cos3)
     return pu, pv, pw, cos3, sin3, D + E + B * sin3
@@ -149,9 +149,10 @@ def _newton(theta: np.ndarray, guess: np.ndarray | None, tol: float, max_iter: i
 
 
 def joint_torques(p: np.ndarray, force: np.ndarray) -> np.ndarray:
-    """tau = J^T F for forces (..., 3) at positions (..., 3), J = dp/dtheta1."""
-    jac = np.linalg.inv(angle_jacobian(p))  # dp/dtheta
-    return np.einsum("...ji,...j->...i", jac, np.asarray(force, float))
+    """tau = J^T F for forces (..., 3) at positions (..., 3), J = dp/dtheta1: with
+    J = (dtheta/dp)^-1 that is the solution of (dtheta/dp)^T tau = F."""
+    jac_t = np.swapaxes(angle_jacobian(p), -1, -2)
+    return np.linalg.solve(jac_t, np.asarray(force, float)[..., None])[..., 0]
 
 
 def motor_commands(p: np.ndarray, force: np.ndarray, max_torque: float = 30.0) -> np.ndarray:
