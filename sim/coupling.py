@@ -158,6 +158,7 @@ class VirtualCoupling:
                                        is not None and fs > 0 else np.inf)
                                    for c, lim, fs in zip(configs, limits, self.force_scale,
                                                          strict=True)])
+        self.max_force = np.minimum(self.max_force, 1e9)  # finite: keeps the energy finite
         self.passivity = np.array([c.passivity for c in configs])
         self._pc_max = B_STABLE * mass / dt  # the passivity controller's damping bound
         self._drag = RELEASED_DRAG * mass
@@ -170,6 +171,9 @@ class VirtualCoupling:
         self.observed_energy = np.zeros(h)  # the passivity observer (J), >= 0 when passive
         self.dissipated_by_pc = np.zeros(h)  # J the passivity controller removed
         self._prev_delta = np.zeros((h, 3))
+        self._stored = np.zeros(h)
+        with np.errstate(divide="ignore"):
+            self._r_sat = np.where(self.stiffness > 0, self.max_force / self.stiffness, np.inf)
         self._prev_target = self.target.copy()
         self._was_active = np.zeros(h, bool)
         self._pc_damping = np.zeros(h)
@@ -210,13 +214,11 @@ class VirtualCoupling:
         if delta is None:
             p, _ = self.proxy_state()
             delta = self.target - p
-        r = np.linalg.norm(delta, axis=-1)
-        k, fmax = self.stiffness, self.max_force
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r_sat = np.where(k > 0, fmax / k, np.inf)
-        quad = 0.5 * k * np.minimum(r, r_sat) ** 2
-        lin = np.where(r > r_sat, fmax * (r - np.where(np.isfinite(r_sat), r_sat, 0.0)), 0.0)
-        return np.where(self.active, quad + lin, 0.0)
+        r = np.sqrt(np.einsum("ij,ij->i", delta, delta))
+        r_sat = self._r_sat
+        energy = 0.5 * self.stiffness * np.minimum(r, r_sat) ** 2
+        energy += np.where(r > r_sat, self.max_force * (r - np.minimum(r, r_sat)), 0.0)
+        return np.where(self.active, energy, 0.0)
 
     def apply(self) -> np.ndarray:
         """Compute the coupling forces from the current state, put them on the proxies
@@ -230,9 +232,10 @@ class VirtualCoupling:
         v_h = np.where(self._has_velocity[:, None], self.target_velocity, moved)
         rel_v = v_h - v
         # the observer: energy in during the last step minus the change of stored energy
+        stored_now = self.spring_energy(delta)
         if both.any():
             work = np.einsum("ij,ij->i", self.force_world, delta - self._prev_delta)
-            stored = self.spring_energy(delta) - self.spring_energy(self._prev_delta)
+            stored = stored_now - self._stored
             self.observed_energy = np.where(both, self.observed_energy + work - stored,
                                             self.observed_energy)
             step = delta - self._prev_delta
@@ -244,9 +247,9 @@ class VirtualCoupling:
         # observed deficit over the next step (a damper: it can only take energy out)
         speed2 = np.einsum("ij,ij->i", rel_v, rel_v)
         deficit = np.where(self.passivity & on, np.maximum(-self.observed_energy, 0.0), 0.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            alpha = np.where(deficit > 0, deficit / (self.world.dt * speed2), 0.0)
-        alpha = np.minimum(np.nan_to_num(alpha, nan=0.0, posinf=0.0), self._pc_max)
+        moving = (deficit > 0) & (speed2 > 1e-12)
+        alpha = np.where(moving, deficit / (self.world.dt * np.maximum(speed2, 1e-12)), 0.0)
+        alpha = np.minimum(alpha, self._pc_max)
         self._pc_damping = alpha
         self._pc_velocity = rel_v
         force += alpha[:, None] * rel_v
@@ -260,6 +263,7 @@ class VirtualCoupling:
         self.force_world = np.where(on[:, None], force, 0.0)
         self.device_force = -self.force_scale[:, None] * self.force_world
         self._prev_delta = delta
+        self._stored = stored_now
         self._prev_target = self.target.copy()
         self._was_active = on.copy()
         return self.device_force.copy()
