@@ -7,8 +7,8 @@ emulator's pty and, in the ``rendering`` run, renders the session's snapshots at
 frames/s at 1280x720 with render.offscreen (EGL; llvmpipe on this machine), the same scene the
 window draws.
 
-Device-to-world latency: every 10 ms this process writes one Bota frame whose Fx is a probe
-number and notes ``perf_counter_ns`` just before the write; the recording says at which tick
+Device-to-world latency: every 10 ms this process writes one Bota frame whose Fx, Fy carry a
+probe number and notes ``perf_counter_ns`` just before the write; the recording says at which tick
 the sample carrying that number was consumed and applied (its start time, on the same
 monotonic clock via the session's ``t0_perf_ns``). Latency = tick start − write time.
 """
@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 PROBE_PERIOD_S = 0.01
-PROBE_BASE = 1000.0  # probe Fx values: 1000 + k (the emulator's own signal stays below 20 N)
+PROBE_BASE = 100.0  # probe k: Fx = 100 + k % 1000, Fy = k // 1000 (the emulator's own
+# signal stays below 20 N, and every probe within the sensor's default 2000 N range)
 RENDER_FPS = 60.0
 RENDER_SIZE = (1280, 720)
 
@@ -83,7 +84,8 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
             while time.perf_counter() < t_end and proc.running:
                 now = time.perf_counter()
                 if now >= next_probe:
-                    frame = encode_frame((PROBE_BASE + k, 0.0, 0.0, 0.0, 0.0, 0.0))
+                    frame = encode_frame((PROBE_BASE + k % 1000, k // 1000, 0.0, 0.0, 0.0,
+                                          0.0))
                     writes[k] = time.perf_counter_ns()
                     emu.write_raw(frame)
                     k += 1
@@ -110,9 +112,9 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
     t0 = int(started["t0_perf_ns"])
     lat = []
     for s in rec.topic("/devices/0/samples"):
-        fx = s["force"][0]
+        fx, fy = s["force"][0], s["force"][1]
         if s["valid"] and fx >= PROBE_BASE:
-            probe = round(fx - PROBE_BASE)
+            probe = round(fx - PROBE_BASE) + 1000 * round(fy)
             if probe in writes:
                 lat.append((t0 + round(s["t_loop"] * 1e9) - writes[probe]) / 1e3)
     Path(record).unlink(missing_ok=True)

@@ -1,9 +1,11 @@
 """Pacing the fixed-step loop on ``time.perf_counter_ns``, and measuring how well it keeps time.
 
 Tick k is due at ``t0 + k * period``. :meth:`Pacer.wait` sleeps until ``spin`` before the
-due time, then spins on the clock (``time.sleep`` alone wakes 50–1000 µs late), yielding the
-GIL at each turn so that device reader threads decode what arrived now rather than at the
-tick. The process
+due time, then spins on the clock (``time.sleep`` alone wakes 50–1000 µs late). The loop
+keeps the GIL through the spin and the GIL switch interval (0.5 ms) is longer than the spin
+and a tick's work: a device reader thread (a Bota frame costs it ~130 µs of Python) cannot
+force a hand-off just before a tick; it decodes while the loop sleeps, or in the middle of a
+tick, which costs latency, not lateness. The process
 asks for a timer slack of 1 ns and, where allowed, SCHED_FIFO (:func:`realtime_setup`).
 
 Overrun policy: a tick that starts late is run at once, and so are the ticks that fell due
@@ -28,14 +30,15 @@ import numpy as np
 PR_SET_TIMERSLACK = 29
 DEFAULT_SPIN_US = 200.0
 DEFAULT_MAX_CATCHUP = 10
+SWITCH_INTERVAL_S = 5e-4
 RING = 1 << 17  # ticks of lateness/period kept for percentiles (131 s at 1 kHz)
 
 
 class Realtime:
     """Tune this process for the loop while in the ``with`` block, then put things back.
 
-    Timer slack 1 ns (sleeps end on time), a GIL switch interval of 0.1 ms (a thread holding
-    the GIL yields it quickly), ``gc.freeze()`` (what exists is never scanned again) and, if
+    Timer slack 1 ns (sleeps end on time), a GIL switch interval of 0.5 ms (see the module
+    docstring), ``gc.freeze()`` (what exists is never scanned again) and, if
     ``fifo`` and allowed (root, CAP_SYS_NICE or an rtprio limit), SCHED_FIFO for the calling
     thread. Enter it *before* opening devices: their reader threads inherit the policy, so a
     reader holding the GIL is not preempted by other programs while the loop waits for it.
@@ -53,7 +56,7 @@ class Realtime:
             ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0)
         except (OSError, AttributeError):
             pass
-        sys.setswitchinterval(1e-4)
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         gc.freeze()
         if self.fifo and hasattr(os, "sched_setscheduler"):
             try:
@@ -172,8 +175,7 @@ class Pacer:
         if due - now > self.spin_ns:
             time.sleep((due - now - self.spin_ns) * 1e-9)
             now = clock()
-        while now < due:  # yielding releases the GIL: device readers run now, not at the tick
-            os.sched_yield()
+        while now < due:
             now = clock()
         behind = (now - due) // self.period_ns  # ticks (after this one) already due
         dropped = 0
