@@ -237,3 +237,25 @@ def test_emulate_option_runs_without_hardware():
         got = wait_samples(dev, lambda s: sum(x.valid for x in s) > 5)
         assert dev.info.spec.max_force == pytest.approx(8.9)
     assert got[-1].valid and got[-1].kind == "handle"
+
+
+def _cli(*args: str):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    return subprocess.run([sys.executable, "-m", "interact", *args], capture_output=True,
+                          text=True, timeout=60, cwd=Path(__file__).resolve().parents[2])
+
+
+def test_cli_reads_the_emulated_falcon_and_errors_are_one_line(tmp_path):
+    import json
+
+    r = _cli("devices", "read", "falcon://?emulate=1", "--json", "--count", "60")
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    assert len(rows) == 60 and rows[-1]["valid"] and not rows[0]["valid"]  # homed on the way
+    assert {"t", "position", "buttons", "valid", "velocity", "force_command"} <= set(rows[-1])
+    r = _cli("devices", "read", f"falcon://?emulate=1&firmware={tmp_path / 'none.bin'}")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1
+    assert r.stderr.startswith("interact: error: ") and "none.bin" in r.stderr

@@ -175,3 +175,19 @@ def test_bad_options_and_captures_are_one_line_errors(tmp_path):
         devices.create("spacemouse://?axes=x,x,y")
     with pytest.raises(devices.DeviceOptionError, match="cannot read the capture"):
         devices.create(f"spacemouse://?emulate={tmp_path / 'none.txt'}")
+
+
+def test_cli_replays_a_capture(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    cap = write_capture(tmp_path, ["01 12 00 00 00 f8 00", "03 01"])
+    r = subprocess.run([sys.executable, "-m", "interact", "devices", "read",
+                        f"spacemouse://?emulate={cap}", "--json", "--count", "2"],
+                       capture_output=True, text=True, timeout=60,
+                       cwd=Path(__file__).resolve().parents[2])
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]
+    assert rows[0]["extras"]["axes"][:3] == [18, 0, 248] and rows[1]["buttons"] == 1
+    assert all({"t", "position", "buttons", "valid"} <= set(row) for row in rows)
