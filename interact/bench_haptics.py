@@ -9,21 +9,7 @@ from __future__ import annotations
 
 import argparse
 import struct
-import time
-from collections.abc import Callable
 from typing import Any
-
-
-def _rate(fn: Callable[[], Any], seconds: float) -> float:
-    """Calls per second of ``fn`` over about ``seconds``."""
-    n, t0 = 0, time.perf_counter()
-    while True:
-        for _ in range(50):
-            fn()
-        n += 50
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -35,6 +21,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from devices.drivers.falcon import encode_frame as falcon_frame
     from devices.drivers.godirect import FrameAssembler, checksum, frame_to_reports
     from devices.drivers.spacemouse import parse_report
+    from interact.commands.bench import calls_per_second
     from sim.config import load_sim_config
     from sim.coupling import CouplingConfig, VirtualCoupling, proxies
     from sim.world import World
@@ -46,17 +33,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     world = World(cfg, 1, proxies=proxies([cc]))
     cp = VirtualCoupling(world, [cc])
     cp.set_handle(0, [0.0, 0.0, -0.01], [0.0, 0.0, 0.0])
-    world_hz = _rate(bare.step, s)
-    coupled_hz = _rate(cp.step, s)
+    world_hz = calls_per_second(bare.step, s)
+    coupled_hz = calls_per_second(cp.step, s)
 
     p = np.array([0.01, -0.02, 0.12])
     theta, _ = kin.inverse(p)
     enc = np.round(kin.angle_to_encoder(theta))
     angles = kin.encoder_to_angle(enc)
     frame = falcon_frame(enc.astype(np.int64), 0x70)
-    fk_hz = _rate(lambda: kin.forward(angles, p + 2e-5, tol=1e-6), s)  # as the driver
-    cmd_hz = _rate(lambda: kin.motor_commands(p, np.array([1.0, 2.0, 3.0])), s)
-    decode_hz = _rate(lambda: decode_frame(frame), s)
+    fk_hz = calls_per_second(lambda: kin.forward(angles, p + 2e-5, tol=1e-6), s)  # as the driver
+    cmd_hz = calls_per_second(lambda: kin.motor_commands(p, np.array([1.0, 2.0, 3.0])), s)
+    decode_hz = calls_per_second(lambda: decode_frame(frame), s)
 
     values = struct.pack("<4f", 1.0, 2.0, 3.0, 4.0)
     meas = bytearray([0x20, 9 + 16, 0, 0, 0x06, 0x1E, 0x00, 1, 0]) + values
@@ -68,14 +55,14 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         for r in reports:
             asm.feed(r)
 
-    gdx_hz = _rate(gdx, s) * len(reports)
+    gdx_hz = calls_per_second(gdx, s) * len(reports)
 
     stream = b"".join(encode_frame(STATE, k, state_payload(k, np.array([0.01]), np.zeros(1),
                                                           0, 0)) for k in range(200))
     parser = FrameParser()
-    diy_hz = _rate(lambda: parser.feed(stream), s) * 200
+    diy_hz = calls_per_second(lambda: parser.feed(stream), s) * 200
     report = bytes.fromhex("01 12 00 00 00 f8 00")
-    sm_hz = _rate(lambda: parse_report(report), s)
+    sm_hz = calls_per_second(lambda: parse_report(report), s)
     return {
         "world_steps_per_s": world_hz,
         "coupled_steps_per_s": coupled_hz,

@@ -7,27 +7,14 @@ of the paper's controller, AI and state machine per step.
 from __future__ import annotations
 
 import argparse
-import time
 
 COUNTS = (1, 10, 100, 1000)
-
-
-def _rate(step, seconds: float) -> float:
-    for _ in range(20):
-        step()
-    n, start = 0, time.perf_counter()
-    while True:
-        for _ in range(10):
-            step()
-        n += 10
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return n / elapsed
 
 
 def run(args: argparse.Namespace) -> dict:
     import mujoco
 
+    from interact.commands.bench import calls_per_second
     from sim.config import load_sim_config
     from sim.world import World
 
@@ -35,10 +22,10 @@ def run(args: argparse.Namespace) -> dict:
     results = []
     for n in COUNTS:
         world = World(cfg, n)
-        full = _rate(world.step, args.seconds)
+        full = calls_per_second(world.step, args.seconds)
         bare_world = World(cfg, n)
         model, data = bare_world.model, bare_world.data
-        bare = _rate(lambda m=model, d=data: mujoco.mj_step(m, d), args.seconds)
+        bare = calls_per_second(lambda m=model, d=data: mujoco.mj_step(m, d), args.seconds)
         results.append({
             "characters": n,
             "steps_per_s": round(full, 1),
