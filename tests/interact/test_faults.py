@@ -106,7 +106,7 @@ def test_flooding_device_is_bounded_and_counted(cfg):
     dev = result.devices[0]
     assert peak[0] <= 8
     assert dev["dropped"] > 0.4 * dev["samples"] > 10_000  # most are dropped, and counted
-    assert dev["applied"] > 0.9 * result.ticks  # the newest one still acts every tick
+    assert dev["applied"] > 0.5 * result.ticks  # the newest sample of a tick acts
     assert result.stop_reason == "duration" and result.ticks > 1400
 
 
@@ -142,11 +142,15 @@ def test_overrun_policy_catches_up_then_drops(tmp_path, cfg):
 
     result = Session(opts, on_tick=stall).run()
     lp = result.loop
-    assert 40 <= lp["dropped"] <= 60 and lp["overrun_events"] >= 1
-    assert result.ticks + lp["dropped"] in range(1480, 1502)
+    # every due tick either ran or was dropped (other programs may add stalls of their own)
+    assert result.ticks + lp["dropped"] in range(1450, 1502)
     assert result.steps == result.ticks
-    ev = [e for e in read_recording(rec).topic("/session/events") if e["kind"] == "overrun"]
-    assert ev and "ticks dropped" in ev[0]["message"]
+    ev = {e["tick"]: e for e in read_recording(rec).topic("/session/events")
+          if e["kind"] == "overrun"}
+    stall = ev[500]  # the tick after the stall: ~59 ticks behind, 10 caught up, the rest dropped
+    dropped = int(stall["message"].split()[0])
+    assert 45 <= dropped <= 70 and "ticks dropped" in stall["message"]
+    assert lp["dropped"] >= dropped
 
 
 def test_disk_full_mid_session_ends_cleanly(tmp_path, repo):

@@ -117,8 +117,10 @@ def test_export_and_plot(tmp_path, cli):
     r = cli("export", rec, "--csv", out)
     assert r.returncode == 0, r.stderr
     files = {p.name for p in out.iterdir()}
-    assert files == {"devices_0_samples.csv", "forces_applied.csv", "characters_state.csv",
-                     "session_events.csv"}
+    assert {"devices_0_samples.csv", "forces_applied.csv", "characters_state.csv",
+            "session_events.csv"} <= files <= {"devices_0_samples.csv", "forces_applied.csv",
+                                               "characters_state.csv", "session_events.csv",
+                                               "session_loop.csv"}  # once per wall second
     with (out / "characters_state.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 300  # one row per character per state sample
