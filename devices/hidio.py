@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from typing import Any
 
 from devices.errors import (
@@ -24,27 +24,17 @@ from devices.errors import (
     DevicePermissionError,
     Disconnected,
 )
+from devices.override import Override
 
-_installed: Any = None
-
-
-@contextlib.contextmanager
-def using(module: Any) -> Iterator[Any]:
-    """Make :func:`hid_api` return ``module`` inside the ``with`` block."""
-    global _installed
-    old, _installed = _installed, module
-    try:
-        yield module
-    finally:
-        _installed = old
+_override = Override()
+using = _override.using  # ``with hidio.using(fake):`` makes hid_api() return ``fake``
 
 
 def hid_api(fake: Any = None) -> Any:
     """The hidapi module to use: ``fake``, else the one installed by :func:`using`, else ``hid``."""
-    if fake is not None:
-        return fake
-    if _installed is not None:
-        return _installed
+    chosen = _override.pick(fake)
+    if chosen is not None:
+        return chosen
     try:
         import hid
     except ImportError as exc:  # the wheel is missing or its shared library failed to load

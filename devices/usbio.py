@@ -9,9 +9,7 @@ else whatever pyusb finds.
 
 from __future__ import annotations
 
-import contextlib
 import errno
-from collections.abc import Iterator
 from typing import Any
 
 from devices.errors import (
@@ -21,27 +19,17 @@ from devices.errors import (
     DevicePermissionError,
     Disconnected,
 )
+from devices.override import Override
 
-_installed: Any = None
 GONE = (errno.ENODEV, errno.EIO, errno.EPIPE, errno.ENOENT, errno.ESHUTDOWN)
-
-
-@contextlib.contextmanager
-def using(backend: Any) -> Iterator[Any]:
-    """Make :func:`usb_backend` return ``backend`` inside the ``with`` block."""
-    global _installed
-    old, _installed = _installed, backend
-    try:
-        yield backend
-    finally:
-        _installed = old
+_override = Override()
+using = _override.using  # ``with usbio.using(backend):`` makes usb_backend() return it
 
 
 def usb_backend(fake: Any = None) -> Any:
-    if fake is not None:
-        return fake
-    if _installed is not None:
-        return _installed
+    chosen = _override.pick(fake)
+    if chosen is not None:
+        return chosen
     try:
         import libusb_package
 
