@@ -31,7 +31,7 @@ import threading
 import time
 import tty
 from dataclasses import dataclass, fields
-from typing import ClassVar
+from typing import ClassVar, Self
 
 
 def num(x: float) -> str:
@@ -109,6 +109,39 @@ class Emulator:
         self._thread: threading.Thread | None = None
         self._stream_started: float | None = None
         self._clean_next = False
+
+    # --- life cycle ---------------------------------------------------------------------
+    def start(self) -> Self:
+        """Open the endpoint (:meth:`_open`) and start the thread that serves it (:meth:`_run`)."""
+        self._open()
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name=f"emulator {self.name}",
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the thread (2 s at most), then release the endpoint (:meth:`_close`)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._close()
+
+    def __enter__(self) -> Self:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _open(self) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        raise NotImplementedError
+
+    def _run(self) -> None:
+        raise NotImplementedError
 
     # --- protocol hooks ----------------------------------------------------------------
     def driver_query(self) -> str:
@@ -216,20 +249,11 @@ class PtyEmulator(Emulator):
         os.symlink(os.ttyname(slave), tmp)
         os.replace(tmp, self.port)
 
-    def start(self) -> PtyEmulator:
+    def _open(self) -> None:
         self._make_pty()
         self.on_boot()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"emulator {self.name}",
-                                        daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         self._close_pty()
         if os.path.lexists(self.port):
             os.unlink(self.port)
@@ -238,12 +262,6 @@ class PtyEmulator(Emulator):
                 os.rmdir(self._tmpdir)
             except OSError:
                 pass
-
-    def __enter__(self) -> PtyEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def _close_pty(self) -> None:
         with self._lock:
@@ -399,28 +417,13 @@ class UdpEmulator(Emulator):
         s.setblocking(False)
         self.sock = s
 
-    def start(self) -> UdpEmulator:
+    def _open(self) -> None:
         self._bind()
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name=f"emulator {self.name}",
-                                        daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         if self.sock is not None:
             self.sock.close()
             self.sock = None
-
-    def __enter__(self) -> UdpEmulator:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
 
     def hang_up(self) -> None:
         """Stop answering: the socket closes (the driver sees no data, or ICMP refusals)."""
