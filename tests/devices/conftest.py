@@ -103,6 +103,16 @@ def collect(dev, until: Callable[[list], bool], timeout: float = 10.0,
     return out
 
 
+def poll_n(dev, n: int, timeout: float = 3.0) -> list:
+    """Poll until ``n`` samples came (or timeout); returns what came, maybe fewer or more."""
+    out: list = []
+    deadline = time.monotonic() + timeout
+    while len(out) < n and time.monotonic() < deadline:
+        out += dev.poll()
+        time.sleep(0.005)
+    return out
+
+
 def wait_for(pred: Callable[[], bool], timeout: float = 10.0) -> bool:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -123,4 +133,4 @@ def kit():
     import types
 
     return types.SimpleNamespace(PROTOCOLS=PROTOCOLS, SPEC=SPEC, url_for=url_for, send=send,
-                                 collect=collect, wait_for=wait_for)
+                                 collect=collect, poll_n=poll_n, wait_for=wait_for)

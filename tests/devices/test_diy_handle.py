@@ -37,15 +37,6 @@ SKETCH = ROOT / "devices" / "firmware" / "diy_handle" / "diy_handle.ino"
 HOST = Path(__file__).parent / "arduino_host"
 
 
-def collect(dev, n: int, timeout: float = 3.0) -> list:
-    out: list = []
-    deadline = time.monotonic() + timeout
-    while len(out) < n and time.monotonic() < deadline:
-        out += dev.poll()
-        time.sleep(0.005)
-    return out
-
-
 def events_until(dev, kind: str, timeout: float = 3.0) -> list:
     seen: list = []
     deadline = time.monotonic() + timeout
@@ -86,12 +77,12 @@ def test_parser_resyncs_and_counts_each_bad_frame_once():
 
 
 # --- driver and emulated board ---------------------------------------------------------
-def test_driver_and_emulated_board_agree_on_every_frame():
+def test_driver_and_emulated_board_agree_on_every_frame(kit):
     with DIYHandleEmulator(dof=3, hand="sine", amplitude=0.01, buttons=0b101) as emu, \
             devices.open(f"diy-handle://{emu.port}?rate=250") as dev:
         assert dev.info.model == "diy-handle emulator" and dev.info.rate_hz == 250.0
         assert dev.info.spec.max_force == pytest.approx(4.0)
-        got = collect(dev, 60)
+        got = kit.poll_n(dev, 60)
     assert len(got) >= 60
     for s, payload in zip(got, emu.sent, strict=False):
         t_us, = struct.unpack_from("<I", payload, 0)
@@ -104,7 +95,7 @@ def test_driver_and_emulated_board_agree_on_every_frame():
     assert dev.counters.frames >= len(got) and dev.counters.lost == 0 and dev.stale == 0
 
 
-def test_bad_crc_and_stale_sequence_are_dropped_and_counted():
+def test_bad_crc_and_stale_sequence_are_dropped_and_counted(kit):
     emu = DIYHandleEmulator(auto_stream=False)
     with emu, devices.open(f"diy-handle://{emu.port}") as dev:
         pieces = emu.script(["good", "good"])
@@ -112,7 +103,7 @@ def test_bad_crc_and_stale_sequence_are_dropped_and_counted():
         pieces += [stale] + emu.script(["bad_checksum", "good", "good"]) + [stale]
         pieces += emu.script(["truncate", "good"])
         emu.write_raw(pieces)
-        got = collect(dev, 5)
+        got = kit.poll_n(dev, 5)
         time.sleep(0.05)
         got += dev.poll()
     assert len(got) == 5
@@ -123,11 +114,11 @@ def test_bad_crc_and_stale_sequence_are_dropped_and_counted():
     assert dev.counters.lost == 2  # the bad-CRC and the truncated frames' numbers
 
 
-def test_faults_from_the_board_are_invalid_samples():
+def test_faults_from_the_board_are_invalid_samples(kit):
     faults = Faults(status=0.05, nan=0.05)
     with DIYHandleEmulator(faults=faults, seed=4) as emu, \
             devices.open(f"diy-handle://{emu.port}?rate=500") as dev:
-        got = collect(dev, 200)
+        got = kit.poll_n(dev, 200)
     got += dev.poll()  # what arrived before close
     bad = [s for s in got if not s.valid]
     assert bad and all(s.position.tolist() == [0.0, 0.0, 0.0] for s in bad)
@@ -136,10 +127,10 @@ def test_faults_from_the_board_are_invalid_samples():
     assert len(bad) == dev.counters.invalid
 
 
-def test_force_reaches_the_board_clamped_and_nan_safe():
+def test_force_reaches_the_board_clamped_and_nan_safe(kit):
     with DIYHandleEmulator(dof=2, max_force=3.0) as emu, \
             devices.open(f"diy-handle://{emu.port}?rate=200") as dev:
-        collect(dev, 2)
+        kit.poll_n(dev, 2)
         assert dev.info.spec.max_force == pytest.approx(3.0)  # from the board's HELLO_REPLY
         assert np.allclose(dev.set_force([1.0, -0.5, 0.0]), [1.0, -0.5, 0.0])
         sent = dev.set_force([6.0, 0.0, 0.0])
@@ -158,10 +149,10 @@ def test_version_mismatch_is_one_clear_error():
     assert "protocol 2.0, this driver 1.0" in str(e.value) and "\n" not in str(e.value)
 
 
-def test_a_hung_board_gets_zero_force_first_then_the_disconnect_is_reported():
+def test_a_hung_board_gets_zero_force_first_then_the_disconnect_is_reported(kit):
     with DIYHandleEmulator() as emu, \
             devices.open(f"diy-handle://{emu.port}?rate=200&silence=0.2") as dev:
-        collect(dev, 3)
+        kit.poll_n(dev, 3)
         written: list[tuple[int, bytes]] = []
         real_write = dev.transport.write
 
@@ -183,17 +174,17 @@ def test_a_hung_board_gets_zero_force_first_then_the_disconnect_is_reported():
         assert emu.forces[-1][1] == (0.0,)  # and the board got it
         emu.frozen = False  # the board comes back: a new handshake, streaming again
         assert any(e.kind == "reconnected" for e in events_until(dev, "reconnected"))
-        assert collect(dev, 3)
+        assert kit.poll_n(dev, 3)
 
 
-def test_unplugged_port_disconnects_and_reconnects():
+def test_unplugged_port_disconnects_and_reconnects(kit):
     with DIYHandleEmulator() as emu, devices.open(f"diy-handle://{emu.port}?rate=200") as dev:
-        collect(dev, 3)
+        kit.poll_n(dev, 3)
         emu.hang_up()
         assert any(e.kind == "disconnected" for e in events_until(dev, "disconnected"))
         emu.restart()
         assert any(e.kind == "reconnected" for e in events_until(dev, "reconnected"))
-        assert collect(dev, 3)
+        assert kit.poll_n(dev, 3)
 
 
 # --- the CLI ---------------------------------------------------------------------------
@@ -236,7 +227,7 @@ def board_binary(tmp_path_factory):
     return out
 
 
-def test_the_arduino_sketch_speaks_the_protocol(board_binary):
+def test_the_arduino_sketch_speaks_the_protocol(board_binary, kit):
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
@@ -249,7 +240,7 @@ def test_the_arduino_sketch_speaks_the_protocol(board_binary):
         with devices.open(f"diy-handle://{os.ttyname(slave)}?rate=200") as dev:
             assert dev.info.model == "Hapkit (diy-handle sketch)"
             assert dev.info.rate_hz == 200.0 and dev.info.spec.max_force == pytest.approx(4.0)
-            got = collect(dev, 20)
+            got = kit.poll_n(dev, 20)
             dev.set_force([2.0, 0, 0])
             time.sleep(0.03)
             dev.set_force([-1.0, 0, 0])

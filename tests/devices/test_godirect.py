@@ -39,15 +39,6 @@ def open_emulated(emu: GDXForEmulator, query: str = ""):
         return devices.open("godirect://" + (f"?{query}" if query else ""))
 
 
-def collect(dev, n: int, timeout: float = 3.0) -> list:
-    out: list = []
-    deadline = time.monotonic() + timeout
-    while len(out) < n and time.monotonic() < deadline:
-        out += dev.poll()
-        time.sleep(0.005)
-    return out
-
-
 def test_frames_and_checksum_match_the_documented_bytes():
     assert command_frame(CMD_INIT, INIT_PARAMS, 0xFE) == INIT_BYTES
     assert command_frame(CMD_GET_STATUS, b"", 0xFE) == bytes.fromhex("58 05 FE 6B 10")
@@ -116,7 +107,7 @@ def test_a_stale_reply_is_skipped_and_the_right_one_taken():
         assert dev.device_info.serial == "0F1000EMU"
 
 
-def test_force_channel_is_found_by_description_and_units():
+def test_force_channel_is_found_by_description_and_units(kit):
     sensors = {1: ("X-axis acceleration", "m/s²", -160.0, 160.0, 10_000),
                2: ("Force", "lb", -10.0, 10.0, 10_000),  # not newtons: not taken
                3: ("Z-axis acceleration", "m/s²", -160.0, 160.0, 10_000),
@@ -125,7 +116,7 @@ def test_force_channel_is_found_by_description_and_units():
     emu = GDXForEmulator(sensors=sensors, signal=lambda n, t: n + t)
     with open_emulated(emu, "rate=500") as dev:
         assert dev._force_no == 6 and dev._accel_no == {1: 0, 3: 2, 7: 1}
-        got = collect(dev, 5)
+        got = kit.poll_n(dev, 5)
     assert emu.mask == (1 << 1) | (1 << 3) | (1 << 6) | (1 << 7)
     first = got[0]
     assert first.valid and first.force[0] == pytest.approx(6.0)
@@ -139,13 +130,13 @@ def test_no_force_channel_is_one_clear_error():
         open_emulated(emu)
 
 
-def test_stream_decodes_exactly_and_bad_frames_are_dropped():
+def test_stream_decodes_exactly_and_bad_frames_are_dropped(kit):
     emu = GDXForEmulator(samples_per_frame=4)
     with open_emulated(emu, "rate=1000") as dev:
         assert emu.period_us == 1000
-        got = collect(dev, 40)
+        got = kit.poll_n(dev, 40)
         emu.inject_bad_measurement(2)
-        got += collect(dev, 60)
+        got += kit.poll_n(dev, 60)
         time.sleep(0.02)
         got += dev.poll()
         dev_counters = dev.counters.as_dict()
@@ -172,10 +163,10 @@ def test_wide_and_single_channel_frames():
     assert numbers == [5] and vals.tolist() == [[-7.0], [9.0]]
 
 
-def test_silence_is_a_disconnect_and_the_sensor_comes_back():
+def test_silence_is_a_disconnect_and_the_sensor_comes_back(kit):
     emu = GDXForEmulator()
     with open_emulated(emu, "silence=0.2&rate=200") as dev:
-        assert collect(dev, 3)
+        assert kit.poll_n(dev, 3)
         emu.muted = True
         kinds: list[str] = []
         deadline = time.monotonic() + 3
@@ -186,7 +177,7 @@ def test_silence_is_a_disconnect_and_the_sensor_comes_back():
         while "reconnected" not in kinds and time.monotonic() < deadline:
             kinds += [e.kind for e in dev.poll_events()]
             time.sleep(0.01)
-        assert collect(dev, 3)
+        assert kit.poll_n(dev, 3)
     assert kinds[-2:] == ["disconnected", "reconnected"]
 
 

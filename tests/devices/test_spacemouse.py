@@ -20,15 +20,6 @@ PROTOCOLS_MD = Path("/work/shared/PROTOCOLS.md")
 COMPACT = bytes.fromhex("01 12 00 00 00 f8 00")  # a real SpaceMouse Compact report
 
 
-def read_all(dev, n: int, timeout: float = 3.0) -> list:
-    out: list = []
-    deadline = time.monotonic() + timeout
-    while len(out) < n and time.monotonic() < deadline:
-        out += dev.poll()
-        time.sleep(0.005)
-    return out
-
-
 def write_capture(tmp_path: Path, lines: list[str], ids: str = "256f:c635") -> Path:
     p = tmp_path / "capture.txt"
     p.write_text(f"# device {ids}\n" + "\n".join(lines) + "\n")
@@ -69,14 +60,14 @@ def test_every_model_in_protocols_is_known():
     assert {0xC62E, 0xC62F, 0xC631, 0xC632, 0xC633, 0xC652} <= combined
 
 
-def test_replay_through_driver_maps_axes_into_world(tmp_path):
+def test_replay_through_driver_maps_axes_into_world(tmp_path, kit):
     cap = write_capture(tmp_path, ["01 12 00 00 00 f8 00", "02 " + le16(0, 0, 175),
                                    "03 02", "01 " + le16(0, 0, 0), "02 " + le16(0, 0, 0),
                                    "03 00"])
     url = f"spacemouse://?emulate={cap}&deadzone=0&speed=0.35&rot_speed=2"
     with devices.open(url) as dev:
         assert dev.info.model == "SpaceMouse Compact"
-        got = read_all(dev, 6)
+        got = kit.poll_n(dev, 6)
     assert [s.extras["axes"] for s in got[:2]] == [[18, 0, 248, 0, 0, 0], [18, 0, 248, 0, 0, 175]]
     # world = (X, -Z, Y) for translation: 0.35 m/s per 350 counts
     assert np.allclose(got[0].extras["velocity"], [0.018, -0.248, 0.0])
@@ -97,15 +88,15 @@ def test_dead_zone_and_gain():
     assert np.allclose(dead_zone(u, 0.05), [0.0, 0.0, 0.5, -1.0, 2.0])
 
 
-def test_idle_while_held_keeps_moving(tmp_path):
+def test_idle_while_held_keeps_moving(tmp_path, kit):
     cap = write_capture(tmp_path, ["01 " + le16(350, 0, 0)])
     with devices.open(f"spacemouse://?emulate={cap}&deadzone=0&speed=1&idle_ms=10") as dev:
-        got = read_all(dev, 8)
+        got = kit.poll_n(dev, 8)
     assert len(got) >= 8
     assert got[-1].position[0] > got[1].position[0] > 0  # held: keeps integrating
 
 
-def test_receiver_with_several_interfaces_picks_the_multi_axis_one():
+def test_receiver_with_several_interfaces_picks_the_multi_axis_one(kit):
     ids = (0x256F, 0xC652)
     keyboard = FakeHidInterface(vendor_id=ids[0], product_id=ids[1], path=b"1-4:1.0",
                                 usage_page=0x0C, usage=0x01, interface_number=0)
@@ -119,7 +110,7 @@ def test_receiver_with_several_interfaces_picks_the_multi_axis_one():
     with hidio.using(fake), devices.open("spacemouse://") as dev:
         assert dev.info.port == "1-4:1.2"
         assert dev.info.model == "3Dconnexion Universal Receiver"
-        got = read_all(dev, 2)
+        got = kit.poll_n(dev, 2)
     assert got[0].extras["axes"] == [10, 20, 30, 40, 50, 60]
     assert got[1].buttons == 1
     assert keyboard.opens == 0 and vendor.opens == 0
@@ -150,10 +141,10 @@ def test_permission_denied_names_udev_rules():
     assert "/dev/hidraw7" in str(e.value) and "70-interact.rules" in str(e.value)
 
 
-def test_unplug_is_a_disconnect_then_reconnect():
+def test_unplug_is_a_disconnect_then_reconnect(kit):
     iface = SpaceMouseReplay([COMPACT] * 1000, rate_hz=500)
     with hidio.using(FakeHidApi([iface])), devices.open("spacemouse://") as dev:
-        assert read_all(dev, 3)
+        assert kit.poll_n(dev, 3)
         iface.unplug()
         time.sleep(0.1)
         iface.plug()
