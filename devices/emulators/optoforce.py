@@ -56,10 +56,10 @@ class OptoForceEmulator(PtyEmulator):
             speed, _filter, zero = pkt[4], pkt[5], pkt[6]
             if zero == 255:
                 self.zero = self._counts(self.frame_index, 0.0)
-            self.send(ACK)
             self.streaming = speed != 0
             if speed:
                 self.rate_hz = 1000.0 / speed
+            self.send(ACK)  # after the state: a driver back from its handshake sees it applied
 
     def _counts(self, i: int, t: float) -> list[int]:
         v = self.signal(i, t)
