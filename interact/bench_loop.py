@@ -11,6 +11,8 @@ Device-to-world latency: every 10 ms this process writes one Bota frame whose Fx
 probe number and notes ``perf_counter_ns`` just before the write; the recording says at which tick
 the sample carrying that number was consumed and applied (its start time, on the same
 monotonic clock via the session's ``t0_perf_ns``). Latency = tick start − write time.
+
+The table (not ``--json``) adds the machine's timer floor: the same pacing with no work.
 """
 
 from __future__ import annotations
@@ -135,14 +137,30 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
     return {"figures": out, "extra": extra}
 
 
+def timer_floor(seconds: float) -> dict[str, float]:
+    """The machine's own floor: the same sleep-then-spin pacing (and SCHED_FIFO, timer
+    slack) with no work at all. Lateness here is what the OS and other programs impose."""
+    from interact.loop import LoopStats, Pacer, Realtime
+
+    with Realtime(fifo=True) as rt:
+        pacer = Pacer(1_000_000)
+        stats = LoopStats(1_000_000)
+        pacer.start()
+        for _ in range(int(seconds * 1000)):
+            stats.record(pacer.wait())
+    lp = stats.summary()
+    return {"lateness_p99": lp["lateness_us"]["p99"], "max": lp["lateness_us"]["max"],
+            "overruns": lp["overruns"], "seconds": seconds, "scheduling": rt.got}
+
+
 def run(args: argparse.Namespace) -> dict:
     idle = measure(args.seconds, render=False)
     rendering = measure(args.seconds, render=True)
-    args._extra = {"idle": idle["extra"], "rendering": rendering["extra"],
-                   "seconds": args.seconds}
     result = {"idle": idle["figures"], "rendering": rendering["figures"]}
-    if not getattr(args, "json", False):
-        result["_extra"] = args._extra
+    if not getattr(args, "json", False):  # the table also shows the machine's timer floor
+        result["_extra"] = {"idle": idle["extra"], "rendering": rendering["extra"],
+                            "seconds": args.seconds,
+                            "floor": timer_floor(min(args.seconds, 10.0))}
     return result
 
 
@@ -163,4 +181,9 @@ def format_table(result: dict) -> str:
                          f"{e['dropped']} dropped, {e['matched']}/{e['probes']} probes "
                          f"matched, scheduling {e['scheduling']}, render load: {e['render']}"
                          + (f" at {e['fps']:.1f} frames/s" if e["fps"] else ""))
+    f = extra.get("floor")
+    if f:
+        lines.append(f"timer floor (no work, {f['scheduling']}, {f['seconds']:g} s): lateness "
+                     f"p99 {f['lateness_p99']:.1f} us, max {f['max']:.0f} us, "
+                     f"{f['overruns']} ticks over 1 ms late: what this machine imposes")
     return "\n".join(lines)

@@ -22,7 +22,8 @@ session started (``tick`` is the loop tick, the key that replay uses).
 Metadata ``interact.session`` holds the format version, the config TOML as read, versions,
 the devices and their routes; ``interact.end`` (written on a clean close) the totals.
 
-Chunks are closed and flushed every ``flush_ms`` (50 ms by default), so a session killed
+Chunks (LZ4: its worst-case flush on the loop thread is ~0.1 ms, zstd's several times that)
+are closed and flushed every ``flush_ms`` (50 ms by default), so a session killed
 with SIGKILL loses at most that much; :func:`read_recording` reads such a file up to its last
 complete chunk. A write error (full disk) stops recording and is reported by ``error``.
 """
@@ -140,7 +141,7 @@ class Recorder:
             raise UserError(f"--record {p}: cannot write: {exc.strerror or exc}") from None
         rec = cls(p, list(device_names), t0_unix_ns, flush_ms)
         rec._f = f
-        rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.LZ4)
         rec._guard(rec._start, metadata)
         if rec.error:
             rec.close()
