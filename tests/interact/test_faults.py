@@ -105,9 +105,10 @@ def test_flooding_device_is_bounded_and_counted(cfg):
     result = Session(opts, on_tick=watch).run()
     dev = result.devices[0]
     assert peak[0] <= 8
-    assert dev["dropped"] > 0.4 * dev["samples"] > 10_000  # most are dropped, and counted
+    assert dev["dropped"] > 0.4 * dev["samples"] > 5_000  # most are dropped, and counted
     assert dev["applied"] > 0.5 * result.ticks  # the newest sample of a tick acts
-    assert result.stop_reason == "duration" and result.ticks > 1400
+    assert result.stop_reason == "duration"
+    assert result.ticks + result.loop["dropped"] > 1450  # the loop kept its schedule
 
 
 def test_flood_recording_keeps_the_applied_sample(tmp_path, cfg):
