@@ -39,8 +39,17 @@ def crc16_modbus(data: bytes) -> int:
     return _crc_scalar(data, _MODBUS_LIST, 0xFFFF, 0x0000)
 
 
+# Up to this many frames per read, the scalar table loop beats k vector steps: a 1 kHz sensor
+# delivers one or two frames per read, and their latency is what the loop feels.
+_SCALAR_ROWS = 4
+
+
 def _crc_rows(rows: np.ndarray, table: np.ndarray, init: int, xorout: int) -> np.ndarray:
     """CRC of every row of ``rows`` (N, k) uint8 at once: k vector steps instead of N*k."""
+    if rows.shape[0] <= _SCALAR_ROWS:
+        table_list = _X25_LIST if table is X25_TABLE else _MODBUS_LIST
+        return np.array([_crc_scalar(r.tobytes(), table_list, init, xorout) for r in rows],
+                        np.uint16)
     crc = np.full(rows.shape[0], init, np.uint16)
     cols = rows.astype(np.uint16)
     for j in range(rows.shape[1]):

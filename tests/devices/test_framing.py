@@ -92,3 +92,13 @@ def test_leading_partial_frame_is_not_an_error_and_two_byte_header():
     # the header's first byte alone at the end of a read must be kept for the next read
     out = d2.feed(good + b"\x01\x20").shape[0] + d2.feed(b"\x4e" + good[2:] + good).shape[0]
     assert out == 3 and c2.resyncs == 1
+
+
+def test_crc_rows_agree_on_the_scalar_and_the_vector_path():
+    from devices.checks import crc16_modbus, crc16_modbus_rows, crc16_x25, crc16_x25_rows
+
+    rows = np.random.default_rng(7).integers(0, 256, (12, 34)).astype(np.uint8)
+    for rows_fn, scalar in ((crc16_x25_rows, crc16_x25), (crc16_modbus_rows, crc16_modbus)):
+        expected = [scalar(r.tobytes()) for r in rows]
+        assert rows_fn(rows).tolist() == expected  # 12 rows: vector steps
+        assert [int(rows_fn(rows[i:i + 1])[0]) for i in range(12)] == expected  # one by one
