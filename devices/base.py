@@ -269,6 +269,9 @@ class Device:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._is_open = False
+        # set_force (the loop's thread) and making a lost handle safe (the reader's) take
+        # turns: once the zero went out, no command from a loop that had not noticed follows
+        self._force_lock = threading.Lock()
         self.opened_ns = 0  # clock time when open() began: t = 0 for printed samples
 
     # ----------------------------------------------------------------- driver hooks
@@ -316,8 +319,8 @@ class Device:
         if not self._is_open:
             return
         self._stop.set()
-        if self.kind == "handle" and self.connected:
-            self._zero_output()
+        if self.connected:
+            self._make_safe()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
@@ -390,7 +393,8 @@ class Device:
         """Command a force (N, in the mount's target frame) to a handle.
 
         Non-finite components become zero; the magnitude is clamped to ``spec.max_force``.
-        Returns the force sent, in the device frame.
+        Returns the force sent, in the device frame; nothing is sent (zero returned) while
+        the device is not connected.
         """
         f = np.asarray(force, float).reshape(3)
         if not np.all(np.isfinite(f)):
@@ -400,7 +404,10 @@ class Device:
         norm = float(np.linalg.norm(f))
         if limit is not None and norm > limit:
             f = f * (limit / norm)
-        self._send_force(f)
+        with self._force_lock:
+            if not self.connected:
+                return np.zeros(3)
+            self._send_force(f)
         return f
 
     # ----------------------------------------------------------------- sample builders
@@ -585,6 +592,13 @@ class Device:
         except Exception:  # noqa: BLE001 - the port is going away; best effort only
             pass
 
+    def _make_safe(self) -> None:
+        """Stop taking force commands and zero a handle's output, as one step."""
+        with self._force_lock:
+            self.connected = False
+            if self.kind == "handle":
+                self._zero_output()
+
     def _raise_reader_error(self) -> None:
         if self._error is not None:
             err, self._error = self._error, None
@@ -594,9 +608,7 @@ class Device:
 
     def _lost(self, why: str) -> None:
         """The port vanished: make outputs safe, then report it."""
-        if self.kind == "handle":
-            self._zero_output()
-        self.connected = False
+        self._make_safe()
         self.counters.disconnects += 1
         self._event("disconnected", why)
         self._disconnect()

@@ -2,7 +2,8 @@
 
 Both run in this (the parent) process and the session in a child (:class:`SessionProcess`),
 so drawing never holds the loop's GIL. Each frame takes the latest shared-memory snapshot,
-turns it into a :class:`render.snapshot.Snapshot` and draws it; window keys become session
+turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the proxies of
+haptic handles, the HUD) and draws it; window keys become session
 commands (space: pause/resume, R: reset, S: slow motion x0.25, Esc: stop); mouse drags reach
 the session's ``mouse://`` device through a multiprocessing queue (render.mouse feeds).
 """
@@ -13,9 +14,11 @@ import os
 import time
 from typing import Any
 
+import numpy as np
+
 from interact.errors import UserError
 from interact.session import DeviceEntry, SessionOptions, SessionProcess, SessionResult
-from interact.snapshot import Snapshot
+from interact.snapshot import COUPLED, NO_PROXY, RELEASED, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 MOUSE_URL = "mouse://default"
@@ -27,14 +30,19 @@ def display_available() -> bool:
 
 
 def status_lines(s: Snapshot) -> list[str]:
-    """HUD lines: loop rate, lateness, overruns, and each device's state and rate."""
+    """HUD lines: loop rate, lateness, overruns, and each device's state and rate (a
+    handle's coupling and the force it is sent)."""
     lines = [f"loop {s.loop_rate_hz:6.0f} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
              f"overruns {s.overruns}" + ("  PAUSED" if s.paused else "")]
     names = [d.get("name", "") for d in s.status.get("devices", [])]
     for i in range(len(s.connected)):
         name = names[i] if i < len(names) else f"device {i}"
-        state = "ok" if s.connected[i] else "DISCONNECTED"
-        lines.append(f"{name[:40]}: {state} {s.device_rate_hz[i]:.0f} Hz")
+        state = ("ok" if s.connected[i] else "DISCONNECTED") + f" {s.device_rate_hz[i]:.0f} Hz"
+        if s.proxy_state[i] == COUPLED:
+            state += f"  coupled, force {np.linalg.norm(s.feedback[i]):.1f} N"
+        elif s.proxy_state[i] == RELEASED:
+            state += "  released"
+        lines.append(f"{name[:40]}: {state}")
     return lines
 
 
@@ -42,10 +50,13 @@ def render_snapshot(s: Snapshot) -> Any:
     """The renderer's snapshot of ours (render.snapshot.Snapshot)."""
     from render.snapshot import Snapshot as RenderSnapshot
 
+    has_proxy = s.proxy_state != NO_PROXY
     return RenderSnapshot(t=s.sim_time, r=s.r, quat=s.quat, rdot=s.rdot, theta=s.theta,
                           state=[STATE_NAMES[k] for k in s.state.tolist()],
                           behavior=[BEHAVIOR_NAMES[k] for k in s.behavior.tolist()],
-                          force=s.force, point=s.point, status=status_lines(s))
+                          force=s.force, point=s.point,
+                          proxy=s.proxy[has_proxy] if has_proxy.any() else None,
+                          proxy_radius=s.proxy_radius[has_proxy], status=status_lines(s))
 
 
 def _pose_fn() -> Any:

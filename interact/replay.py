@@ -24,13 +24,14 @@ from typing import Any
 
 import numpy as np
 
-from devices.base import Device, DeviceEvent
+from devices.base import Device, DeviceEvent, DeviceSpec
 from devices.samples import ForceSample, HandleSample, PoseSample, Sample
 from interact.errors import UserError
 from interact.recorder import FORMAT, Recording, read_recording
 from interact.router import Route
 from interact.session import DeviceEntry, load_session_config
 from sim.config import SimConfig
+from sim.coupling import CouplingConfig
 
 _SAMPLE_CLASSES = {"force": ForceSample, "pose": PoseSample, "handle": HandleSample}
 _REPLAYED_EVENTS = ("disconnected", "reconnected", "error")
@@ -81,14 +82,21 @@ class ReplayDevice(Device):
         for k in ("driver", "model", "serial", "rate_hz"):
             if feed.info.get(k) is not None:
                 setattr(self.info, k, feed.info[k])
+        if feed.info.get("spec"):  # a handle's limits shape its coupling: the recorded ones
+            self.info.spec = DeviceSpec(**{k: tuple(v) if isinstance(v, list) else v
+                                           for k, v in feed.info["spec"].items()})
         self._k = 0
         self._e = 0
+        self.last_force = np.zeros(3)  # the replay's own (recomputed) command to a handle
 
     def _connect(self) -> None:
         self._k = self._e = 0
 
     def _uses_thread(self) -> bool:
         return False
+
+    def _send_force(self, force: np.ndarray) -> None:
+        self.last_force = np.asarray(force, float).copy()
 
     def _pump(self) -> None:
         if not self.is_open:
@@ -158,8 +166,15 @@ def plan_from_mcap(path: str | Path) -> ReplayPlan:
             route_d["point"] = tuple(route_d["point"])
         feed = ReplayFeed(name=d.get("name", d["url"]), url=d["url"], kind=d.get("kind", "force"),
                           samples=samples, due_ns=due, events=evs,
-                          info={k: d.get(k) for k in ("driver", "model", "serial", "rate_hz")})
-        entries.append(DeviceEntry(d["url"], Route(**route_d), feed=feed))
+                          info={k: d.get(k) for k in ("driver", "model", "serial", "rate_hz",
+                                                      "spec")})
+        coupling = None
+        if d.get("coupling"):
+            cc = dict(d["coupling"])
+            cc["offset"] = tuple(cc["offset"])
+            coupling = CouplingConfig(**cc)
+        entries.append(DeviceEntry(d["url"], Route(**route_d), feed=feed, coupling=coupling,
+                                   armed_by=d.get("armed_by")))
     commands = [(int(e["tick"]), e["message"]) for e in events if e["kind"] == "command"]
     end = rec.metadata.get("interact.end")
     if end and "ticks" in end:

@@ -43,14 +43,17 @@ from devices.samples import Sample
 from interact import __version__
 from interact.configfile import Section, load_toml, parse_toml_text, resolve_config
 from interact.errors import ConfigError, UserError
+from interact.haptics import HapticLink
 from interact.loop import DEFAULT_MAX_CATCHUP, DEFAULT_SPIN_US, LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Route, Router, split_fragment
 from sim.config import DEFAULT_CONFIG, SimConfig, config_from_section
+from sim.coupling import CouplingConfig, coupling_config, load_coupling_config, proxies
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 from sim.world import World
 
-SESSION_TABLES = ("session", "device")
+SESSION_TABLES = ("session", "device", "coupling")
+COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not a route
 
 
 @dataclass(frozen=True)
@@ -71,11 +74,16 @@ class RecordSettings:
 @dataclass(frozen=True)
 class DeviceEntry:
     """A device of the session: a URL (or device file) and its route; ``feed`` replaces
-    opening the URL (replay)."""
+    opening the URL (replay). A handle or pose input acts through a proxy instead of the
+    route, coupled by ``coupling`` (None: the session's). ``armed_by`` names the session
+    command that switches the device on and off (the window's ``impacts`` key): it stays
+    closed until then."""
 
     url: str
     route: Route = field(default_factory=Route)
     feed: Any = None  # a callable(clock) -> Device, used instead of devices.create(url)
+    coupling: CouplingConfig | None = None
+    armed_by: str | None = None
 
 
 @dataclass
@@ -91,6 +99,7 @@ class SessionOptions:
     loop: LoopSettings = field(default_factory=LoopSettings)
     rec: RecordSettings = field(default_factory=RecordSettings)
     commands_at: list[tuple[int, str]] = field(default_factory=list)  # replayed commands
+    coupling: CouplingConfig | None = None  # handles' default; None: session_coupling(sim)
     trajectory_out: str | None = None  # the trajectory CSV of sim/trajectory.py
     trajectory_rate_hz: float = 100.0
     source: str = "live"
@@ -178,15 +187,29 @@ def loop_settings(sess: Section) -> tuple[LoopSettings, RecordSettings, float | 
     return loop, rec, rate
 
 
-def device_entries(urls: Sequence[str], tables: Sequence[Section],
-                   n_characters: int) -> list[DeviceEntry]:
-    """Devices from ``[[device]]`` tables, then from ``--device URL#route`` arguments."""
+def session_coupling(cfg: SimConfig) -> CouplingConfig:
+    """The handles' coupling: configs/coupling.toml's ``[coupling]``, with the keys of the
+    session config's own ``[coupling]`` table (if it has one) over it."""
+    base = load_coupling_config()
+    if not cfg.text:
+        return base
+    root = parse_toml_text(cfg.text, cfg.source)
+    return coupling_config(root.table("coupling"), base) if root.has("coupling") else base
+
+
+def device_entries(urls: Sequence[str], tables: Sequence[Section], n_characters: int,
+                   coupling: CouplingConfig | None = None) -> list[DeviceEntry]:
+    """Devices from ``[[device]]`` tables, then from ``--device URL#route`` arguments. A
+    table's ``[device.coupling]`` sets that handle's coupling keys over ``coupling``."""
     out = []
     for t in tables:
         url = t.str("url")
-        route = Route.from_mapping({k: v for k, v in t.data.items() if k != "url"},
-                                   t.where(), n_characters)
-        out.append(DeviceEntry(url, route))
+        own = None
+        if t.has("coupling"):
+            own = coupling_config(t.table("coupling"), coupling)
+        route = Route.from_mapping({k: v for k, v in t.data.items()
+                                    if k not in ("url", "coupling")}, t.where(), n_characters)
+        out.append(DeviceEntry(url, route, coupling=own))
     for given in urls:
         url, frag = split_fragment(given)
         out.append(DeviceEntry(url, Route.from_mapping(frag, f"--device {given!r}",
@@ -295,7 +318,6 @@ class Session:
         self.on_tick = on_tick
         self.dt = opts.sim.world.dt
         self.dt_ns = round(self.dt * 1e9)
-        self.world = World(opts.sim, opts.n_characters)
         self.clock: Any = devices.SimClock(0) if opts.clock == "sim" else devices.WallClock()
         self.devices: list[Device | None] = []
         self.names: list[str] = []
@@ -323,15 +345,20 @@ class Session:
             self.scheduling = self.realtime.__enter__().got
         try:
             self._open_devices()
+            self._setup_coupling()
         except BaseException:
+            self._close_devices()
             self._leave_realtime()
             raise
+        self.world = self._new_world()
         self.router = Router(opts.sim.character, opts.n_characters,
                              [e.route for e in opts.devices], self._default_frames())
         self._commands_at = sorted(opts.commands_at)
 
     # -- set-up -------------------------------------------------------------------------
     def _open_devices(self) -> None:
+        """Open every device (an armed one only when its command comes; a replayed one
+        always, it only replays what was recorded)."""
         try:
             for e in self.opts.devices:
                 if e.feed is not None:
@@ -341,14 +368,10 @@ class Session:
                 if self.clock.simulated and dev._uses_thread():
                     raise UserError(f"{e.url}: reads real hardware on its own thread; it "
                                     "needs the wall clock (drop --sim-clock)")
-                if dev.kind != "force":
-                    raise UserError(
-                        f"{e.url}: a {dev.kind} device acts through a proxy body (virtual "
-                        "coupling, sim/coupling.py of the haptic-handle issue), which this "
-                        "build does not have yet; only force devices can be routed")
-                dev.open()
                 self.devices.append(dev)
                 self.names.append(dev.name)
+                if e.armed_by is None or e.feed is not None:
+                    dev.open()
         except BaseException:
             self._close_devices()
             raise
@@ -357,6 +380,34 @@ class Session:
         self._down_since = [None] * n
         self._rate_marks = [0] * n
         self.device_rate = np.zeros(n)
+        self.device_on = np.array([e.armed_by is None for e in self.opts.devices], bool)
+
+    def _setup_coupling(self) -> None:
+        """Handles and pose inputs act through proxies: their order, couplings and link."""
+        self.coupled = [i for i, dev in enumerate(self.devices)
+                        if dev is not None and dev.kind in COUPLED_KINDS]
+        self.handle_of: list[int | None] = [None] * len(self.devices)
+        for h, i in enumerate(self.coupled):
+            self.handle_of[i] = h
+        default = self.opts.coupling
+        if default is None and any(self.opts.devices[i].coupling is None for i in self.coupled):
+            default = session_coupling(self.cfg)
+        self.couplings = [self.opts.devices[i].coupling or default for i in self.coupled]
+        self.haptics: HapticLink | None = None
+        self.coupled_ticks = np.zeros(len(self.coupled), np.int64)
+        self._fed_back = np.zeros(len(self.coupled), bool)  # last /forces/feedback nonzero
+        self._is_handle = np.array([self.devices[i].kind == "handle" for i in self.coupled],
+                                   bool)
+        self.feedback = np.zeros((len(self.coupled), 3))  # last force commands
+
+    def _new_world(self) -> World:
+        """A fresh world (at the start and on reset), with the handles' proxies and link."""
+        if not self.coupled:
+            return World(self.cfg, self.opts.n_characters)
+        world = World(self.cfg, self.opts.n_characters, proxies=proxies(self.couplings))
+        self.haptics = HapticLink(world, [self.devices[i] for i in self.coupled],
+                                  self.couplings)
+        return world
 
     def _default_frames(self) -> list[str]:
         out = []
@@ -369,20 +420,29 @@ class Session:
         for dev in self.devices:
             if dev is not None:
                 with contextlib.suppress(Exception):
-                    dev.close()
+                    dev.close()  # a handle gets zero force first (devices.base)
 
     def metadata(self) -> dict[str, str]:
+        """``interact.session``: what a replay needs to rebuild the session (config,
+        devices with their routes, specs and couplings, which command arms which)."""
         import json
+        from dataclasses import asdict
 
         devs = []
         for i, (e, dev) in enumerate(zip(self.opts.devices, self.devices, strict=True)):
             info: DeviceInfo = dev.info
             route = e.route.as_dict()
             route["frame"] = ("world", "body", "heading")[int(self.router.route_frame[i])]
-            devs.append({"index": i, "url": e.url, "name": self.names[i], "kind": dev.kind,
-                         "driver": info.driver, "port": info.port, "serial": info.serial,
-                         "model": info.model, "rate_hz": info.rate_hz, "route": route,
-                         "calibration_target": dev.calibration.target})
+            d = {"index": i, "url": e.url, "name": self.names[i], "kind": dev.kind,
+                 "driver": info.driver, "port": info.port, "serial": info.serial,
+                 "model": info.model, "rate_hz": info.rate_hz, "route": route,
+                 "calibration_target": dev.calibration.target, "spec": asdict(info.spec)}
+            h = self.handle_of[i]
+            if h is not None:
+                d["coupling"] = asdict(self.couplings[h])
+            if e.armed_by is not None:
+                d["armed_by"] = e.armed_by
+            devs.append(d)
         return {
             "format": FORMAT, "source": self.opts.source, "config_source": self.cfg.source,
             "config_toml": self.cfg.text, "characters": str(self.opts.n_characters),
@@ -524,8 +584,9 @@ class Session:
         if self.clock.simulated:
             self.clock.set_ns(tick * self.dt_ns)
         rec = self.recorder
+        on = self.device_on
         for i, dev in enumerate(self.devices):
-            if dev is None:
+            if dev is None or not (on[i] or dev.is_open):
                 continue
             try:
                 batch = dev.poll()
@@ -535,13 +596,17 @@ class Session:
                     dev.close()
                 self.devices[i] = None
                 continue
+            h = self.handle_of[i]
             if batch:
                 self._rate_marks[i] += len(batch)
                 if rec is not None:
                     self._record_samples(i, batch, tick, t_loop, t_loop_ns)
-                self.router.consume(i, batch, t_route)
+                if h is None and on[i]:
+                    self.router.consume(i, batch, t_route)
             for ev in dev.poll_events():
                 self._device_event(i, ev.kind, ev.message, t_loop_ns, ev.t_ns)
+            if h is not None:  # up as the loop saw it (events consumed), so replays agree
+                self.haptics.feed(h, batch, bool(on[i]) and self._down_since[i] is None)
         if self.commands is not None and tick % 10 == 0:
             self._drain_commands(t_loop_ns)
         while self._commands_at and self._commands_at[0][0] <= tick:
@@ -551,8 +616,15 @@ class Session:
         world = self.world
         state = world.state()
         applied = self.router.apply(world, state, t_route)
+        haptics = self.haptics
+        forces = haptics.apply() if haptics is not None else None
         world.step()
         self.steps += 1
+        if forces is not None:
+            haptics.command(forces)
+            active = haptics.coupling.active.copy()
+            self.coupled_ticks += active
+            self._feedback(forces, active, tick, t_loop, t_loop_ns)
         if applied is not None:
             self.applied = applied
             if rec is not None:
@@ -561,6 +633,23 @@ class Session:
             rec.write("/characters/state", t_loop_ns, state_json(world.state(), tick, t_loop))
         if self.steps % self.trajectory_every == 0:
             self._sample_state()
+
+    def _feedback(self, forces: np.ndarray, active: np.ndarray, tick: int, t_loop: float,
+                  t_loop_ns: int) -> None:
+        """Keep and record the handles' force commands: every tick while coupled, and the
+        zero that follows a release or a pause."""
+        self.feedback = forces
+        write = (active | self._fed_back) & self._is_handle
+        self._fed_back = active & self._is_handle
+        rec = self.recorder
+        if rec is None or not write.any():
+            return
+        proxy, _ = self.haptics.coupling.proxy_state()
+        for h in np.flatnonzero(write).tolist():
+            rec.write("/forces/feedback", t_loop_ns, {
+                "t": t_loop, "tick": tick, "device": self.coupled[h],
+                "force": forces[h].tolist(), "proxy": proxy[h].tolist(),
+                "coupled": bool(active[h])})
 
     def _sample_state(self) -> None:
         if self.trajectory is None and self.on_sample is None:
@@ -596,7 +685,7 @@ class Session:
         t = t_loop_ns * 1e-9
         extra: dict[str, Any] = {}
         if kind in ("disconnected", "error"):
-            self.router.release(i)
+            self._release(i)
             self._down_since[i] = t
         elif kind == "reconnected" and self._down_since[i] is not None:
             extra["gap_s"] = round(t - self._down_since[i], 6)
@@ -604,6 +693,14 @@ class Session:
         if t_ns is not None:
             extra["t_event"] = (t_ns - self.t0_ns) * 1e-9
         self._event(kind, i, message, **extra)
+
+    def _release(self, i: int) -> None:
+        """Device i no longer acts: its route lets go, or its proxy is released."""
+        h = self.handle_of[i]
+        if h is None:
+            self.router.release(i)
+        elif self.haptics is not None:
+            self.haptics.coupling.release(h)
 
     def _event(self, kind: str, device: int | None, message: str = "", **extra: Any) -> None:
         if self.recorder is None:
@@ -640,16 +737,45 @@ class Session:
                 self._pacer.period_ns = round(self.dt_ns / x)
                 self._event("command", None, cmd)
             return
-        if cmd not in ("pause", "resume", "reset"):
+        armed = [i for i, e in enumerate(self.opts.devices) if e.armed_by == cmd]
+        if cmd not in ("pause", "resume", "reset") and not armed:
             return
         self._event("command", None, cmd)
-        if cmd == "pause":
+        if armed:
+            for i in armed:
+                self._switch(i, not self.device_on[i], t_loop_ns)
+        elif cmd == "pause":
             self.paused = True
+            if self.haptics is not None:  # a frozen world pushes no hand
+                zero = np.zeros((len(self.coupled), 3))
+                self.haptics.command(zero)
+                self._feedback(zero, np.zeros(len(zero), bool), self.tick, t_loop_ns * 1e-9,
+                               t_loop_ns)
         elif cmd == "resume":
             self.paused = False
         else:
-            self.world = World(self.cfg, self.opts.n_characters)
+            self.world = self._new_world()
             self.router._world_loaded = False
+
+    def _switch(self, i: int, on: bool, t_loop_ns: int) -> None:
+        """Switch an armed device on (open it: a mock's script starts now) or off (close
+        it, drop what it had queued, let go). A replayed device is only gated: it replays
+        what the recorded one delivered while it was on."""
+        dev = self.devices[i]
+        self.device_on[i] = on
+        if not on:
+            self._release(i)
+        if dev is None or self.opts.devices[i].feed is not None:
+            return
+        try:
+            if on:
+                dev.open()
+            else:
+                dev.close()
+                dev.queue.get_all()
+        except DeviceError as exc:
+            self.device_on[i] = False
+            self._device_event(i, "error", str(exc), t_loop_ns)
 
     def _device_status(self, elapsed_s: float) -> list[dict[str, Any]]:
         out = []
@@ -701,15 +827,35 @@ class Session:
             loop_rate_hz=self.stats.rate_hz,
             lateness_p99_us=status["lateness_us"]["p99"] if status else 0.0,
             overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
-            status=status if fresh else None)
+            status=status if fresh else None, devices=self._device_snapshot())
+
+    def _device_snapshot(self) -> dict[str, np.ndarray]:
+        """The per-device snapshot fields: switched off, and the proxies of handles."""
+        d = len(self.devices)
+        out: dict[str, np.ndarray] = {"device_off": ~self.device_on}
+        if self.haptics is None:
+            return out
+        from interact.snapshot import COUPLED, NO_PROXY, RELEASED
+
+        ids = self.coupled
+        c = self.haptics.coupling
+        state = np.full(d, NO_PROXY)
+        state[ids] = np.where(c.active, COUPLED, RELEASED)
+        proxy, radius, feedback = np.zeros((d, 3)), np.zeros(d), np.zeros((d, 3))
+        proxy[ids] = c.proxy_state()[0]
+        radius[ids] = [cc.proxy_radius for cc in self.couplings]
+        feedback[ids] = self.feedback
+        out.update(proxy_state=state, proxy=proxy, proxy_radius=radius, feedback=feedback)
+        return out
 
     def _finish(self, wall_s: float, error: str | None) -> SessionResult:
         import json
 
         reason = self.stop_reason or "stopped"
         devs = self._device_status(max(wall_s, 1e-9))
-        for d, c in zip(devs, self.router.counters, strict=True):
-            d["applied"] = c.applied
+        for i, (d, c) in enumerate(zip(devs, self.router.counters, strict=True)):
+            h = self.handle_of[i]
+            d["applied"] = c.applied if h is None else int(self.coupled_ticks[h])  # ticks
             d["expired"] = c.expired
             d["nonfinite"] = c.nonfinite
             d["rejected"] = c.rejected

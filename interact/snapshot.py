@@ -9,9 +9,12 @@ What a :class:`Snapshot` holds (world frame, SI): for each of N characters ``r``
 (indices into sim.state.STATE_NAMES / BEHAVIOR_NAMES), the external ``force`` acting on it
 and its application ``point``; for each of D devices whether it is ``connected``, its sample
 rate (Hz, over the last second), its route's current world ``route_force``/``route_point``
-and character; and the loop's ``tick``, ``sim_time``, ``loop_rate_hz``, lateness p99 (µs),
-overrun count, ``paused``. ``status`` is a short JSON text (device names and counters),
-updated about once a second.
+and character, whether a command switched it off (``device_off``: the window's impacts
+key), and for handles and pose inputs their proxy (``proxy_state`` NO_PROXY / RELEASED /
+COUPLED, world ``proxy`` position and ``proxy_radius``) and the ``feedback`` force last
+commanded (N, the handle's mount target frame); and the loop's ``tick``, ``sim_time``,
+``loop_rate_hz``, lateness p99 (µs), overrun count, ``paused``. ``status`` is a short
+JSON text (device names and counters), updated about once a second.
 """
 
 from __future__ import annotations
@@ -41,7 +44,14 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
     ("route_point", "f8", lambda n, d: (d, 3)),
     ("route_character", "i8", lambda n, d: (d,)),
     ("route_active", "i8", lambda n, d: (d,)),
+    ("device_off", "i8", lambda n, d: (d,)),
+    ("proxy_state", "i8", lambda n, d: (d,)),
+    ("proxy", "f8", lambda n, d: (d, 3)),
+    ("proxy_radius", "f8", lambda n, d: (d,)),
+    ("feedback", "f8", lambda n, d: (d, 3)),
 )
+# proxy_state of a device: no proxy (a force device), released, coupled
+NO_PROXY, RELEASED, COUPLED = 0, 1, 2
 # header: seq, tick, n, d, paused, overruns, status_len, running; then f8: sim_time, rate, p99
 _HEAD_I, _HEAD_F = 8, 4
 
@@ -70,6 +80,11 @@ class Snapshot:
     route_point: np.ndarray
     route_character: np.ndarray
     route_active: np.ndarray
+    device_off: np.ndarray
+    proxy_state: np.ndarray
+    proxy: np.ndarray
+    proxy_radius: np.ndarray
+    feedback: np.ndarray
     status: dict[str, Any]
 
 
@@ -112,7 +127,10 @@ class SnapshotBuffer:
                 route_force: np.ndarray, route_point: np.ndarray,
                 route_character: np.ndarray, route_active: np.ndarray,
                 loop_rate_hz: float, lateness_p99_us: float, overruns: int, paused: bool,
-                running: bool = True, status: dict[str, Any] | None = None) -> None:
+                running: bool = True, status: dict[str, Any] | None = None,
+                devices: dict[str, np.ndarray] | None = None) -> None:
+        """``devices``: the optional per-device fields (``device_off``, ``proxy_state``,
+        ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was."""
         hi, a = self._hi, self._a
         hi[0] += 1  # odd: writing
         hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
@@ -132,6 +150,8 @@ class SnapshotBuffer:
         a["route_point"][:] = route_point
         a["route_character"][:] = route_character
         a["route_active"][:] = route_active
+        for k, v in (devices or {}).items():
+            a[k][:] = v
         if status is not None:
             raw = json.dumps(status, separators=(",", ":")).encode()[:_STATUS_BYTES]
             self._status[: len(raw)] = np.frombuffer(raw, np.uint8)

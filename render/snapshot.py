@@ -29,6 +29,8 @@ POKE_COLOR = (1.0, 0.78, 0.10)
 FORCE_EPS = 1e-6  # N: below this a force counts as absent
 BOX_COLOR = (0.66, 0.52, 0.36)
 BALL_COLOR = (0.30, 0.62, 0.70)
+PROXY_COLOR = (0.35, 0.85, 0.95)
+PROXY_RADIUS = 0.03  # m: the marker of a proxy whose size is not given
 
 
 @dataclass
@@ -42,7 +44,9 @@ class Snapshot:
     force on each character and where it acts. ``objects`` are the extra rigid bodies:
     (K, 3) positions, (K, 4) quaternions (``World.object_poses()``) and their K shapes, each
     with ``shape`` ("box" or "sphere") and ``size`` (half extents, or the radius) as in
-    ``sim.config.ObjectConfig``; ``proxy`` a haptic proxy position (3,) or None.
+    ``sim.config.ObjectConfig``; ``proxy`` the haptic proxies' positions, (3,) or (K, 3),
+    or None, drawn as spheres of ``proxy_radius`` (the size they collide with; a marker of
+    ``PROXY_RADIUS`` when not given).
     ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
@@ -60,6 +64,7 @@ class Snapshot:
     point: np.ndarray | None = None
     objects: tuple[np.ndarray, np.ndarray, Sequence[Any]] | None = None
     proxy: np.ndarray | None = None
+    proxy_radius: np.ndarray | float | None = None
     poke: tuple[np.ndarray, np.ndarray] | None = None
     status: list[str] = field(default_factory=list)
 
@@ -165,7 +170,8 @@ class SceneBuilder:
                     scene.add_capsules(S.ellipsoids(pos[k], rots[k], np.full(3, obj.size[0]),
                                                     BALL_COLOR))
         if snap.proxy is not None:
-            scene.add_capsules(S.spheres(np.asarray(snap.proxy), 0.03, (0.35, 0.85, 0.95)))
+            radius = PROXY_RADIUS if snap.proxy_radius is None else snap.proxy_radius
+            scene.add_capsules(S.spheres(np.asarray(snap.proxy), radius, PROXY_COLOR))
         scene.hud = hud if hud is not None else hud_blocks(snap)
         return scene
 

@@ -88,9 +88,9 @@ def proxies(configs: Sequence[CouplingConfig]) -> tuple[ProxyBody, ...]:
     return tuple(c.proxy() for c in configs)
 
 
-def coupling_config(sec: Section) -> CouplingConfig:
-    """A ``[coupling]``-style table; missing keys take the defaults."""
-    d = CouplingConfig()
+def coupling_config(sec: Section, base: CouplingConfig | None = None) -> CouplingConfig:
+    """A ``[coupling]``-style table; missing keys take those of ``base`` (the defaults)."""
+    d = base or CouplingConfig()
     cfg = CouplingConfig(
         scale=sec.float("scale", d.scale, min=0.0, min_exclusive=True),
         offset=tuple(sec.vector("offset", 3, list(d.offset))),

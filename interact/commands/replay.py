@@ -124,12 +124,17 @@ def run(args: argparse.Namespace) -> int:
     if not args.headless and display_available() and not args.as_fast_as_possible:
         return finish(run_windowed(opts, mouse=False), args.quiet)
     check = StateCheck(plan.recording) if plan.recording is not None else None
+    feedback = FeedbackCheck(plan.recording) if plan.recording is not None else None
     result = run_session(opts, on_status=status_printer(args.quiet),
-                         on_sample=check.add if check else None)
+                         on_sample=check.add if check else None,
+                         on_tick=feedback.tick if feedback and feedback.ref else None)
     code = finish(result, args.quiet)
     if check is not None and not args.quiet and check.compared:
         print(f"replayed state vs recorded: {check.compared} samples compared, max |dr| "
               f"{check.max_dr:.3g} m, max |dtheta| {np.degrees(check.max_dtheta):.3g} deg")
+    if feedback is not None and not args.quiet and feedback.compared:
+        print(f"recomputed handle forces vs recorded: {feedback.compared} commands compared, "
+              f"max |dF| {feedback.max_df:.3g} N")
     if args.out and code == 0 and not args.quiet:
         print(f"wrote {args.out}")
     return code
@@ -160,3 +165,24 @@ class StateCheck:
         self.compared += 1
         self.max_dr = max(self.max_dr, float(np.abs(state.r - ref[0]).max()))
         self.max_dtheta = max(self.max_dtheta, float(np.abs(state.theta - ref[1]).max()))
+
+
+class FeedbackCheck:
+    """Compares the force commands the replay recomputes for its handles with the recorded
+    /forces/feedback, tick by tick (the handle samples are replayed; the forces are not)."""
+
+    def __init__(self, recording) -> None:
+        self.ref = {(m["tick"], m["device"]): m["force"]
+                    for m in recording.topic("/forces/feedback")}
+        self.compared = 0
+        self.max_df = 0.0
+
+    def tick(self, session) -> None:
+        tick = session.tick - 1  # the tick that just ran
+        for h, i in enumerate(session.coupled):
+            ref = self.ref.get((tick, i))
+            if ref is None:
+                continue
+            self.compared += 1
+            df = max(abs(a - b) for a, b in zip(session.feedback[h].tolist(), ref, strict=True))
+            self.max_df = max(self.max_df, df)

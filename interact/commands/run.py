@@ -15,6 +15,9 @@ hold_s=S (how long a sample is held; 0 = until the next), torque=true. Example:
   interact run --device 'bota:///dev/ttyUSB0#h=1.2&pos_deg=0' --record push.mcap
 The config may add [session] (rate_hz, spin_us, max_catchup, realtime, state_rate_hz,
 flush_ms, max_samples_per_tick) and [[device]] tables (url plus route keys).
+Handles and pose inputs (falcon://, diy-handle://, spacemouse://, mock://handle) drive a
+proxy body through a spring-damper (configs/coupling.toml; a [coupling] table in the config,
+or [device.coupling] in a [[device]] table, overrides its keys) and feel its contacts back.
 With a display and without --headless the renderer's window opens (drag a character to push
 it; space pauses, R resets, S slows down, Esc stops). Ctrl-C (SIGINT) or SIGTERM ends the
 session and closes the recording cleanly."""
@@ -89,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         load_session_config,
         loop_settings,
         run_session,
+        session_coupling,
         with_rate,
     )
 
@@ -106,9 +110,10 @@ def run(args: argparse.Namespace) -> int:
     if args.no_realtime:
         loop = replace(loop, realtime=False)
     ensure_path_writable(args.record)
+    coupling = session_coupling(cfg)
     opts = SessionOptions(
-        sim=cfg, n_characters=args.characters,
-        devices=device_entries(args.device, tables, args.characters),
+        sim=cfg, n_characters=args.characters, coupling=coupling,
+        devices=device_entries(args.device, tables, args.characters, coupling),
         clock="sim" if args.sim_clock else "wall", speed=None if args.sim_clock else 1.0,
         duration=args.duration, record=args.record, loop=loop, rec=rec,
         source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:])
