@@ -27,13 +27,7 @@ from interact.errors import UserError
 from sim import rotations as rot
 from sim.interpolation import PoseSpace
 from sim.keyframes import KeyframeSet
-
-
-def heading_axes(theta_y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(e_xc, e_zc), each (N, 3), from θy (SIM_API.md: e_zc = (sin(-θy), 0, cos(-θy)))."""
-    s, c = np.sin(-theta_y), np.cos(-theta_y)
-    z = np.zeros_like(theta_y)
-    return np.stack([c, z, -s], axis=1), np.stack([s, z, c], axis=1)
+from sim.state import heading_frame
 
 
 class Correspondence:
@@ -61,7 +55,7 @@ class Correspondence:
         ``rdot`` (N, 3) world velocity and ``theta`` (N, 3) = (θx, θy, θz) at the new sample.
         The first call only records the sample (the integrals start at zero).
         """
-        exc, ezc = heading_axes(theta[:, 1])
+        exc, ezc = heading_frame(-theta[:, 1])  # ψ = −θy
         rate = np.column_stack([np.einsum("ij,ij->i", ezc, rdot),
                                 np.einsum("ij,ij->i", exc, rdot)])
         if self._rate is not None:

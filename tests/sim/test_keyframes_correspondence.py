@@ -10,11 +10,11 @@ import pytest
 
 from sim import rotations as rot
 from sim.config import load_sim_config
-from sim.correspondence import Animator, Correspondence, behavior_indices, heading_axes
+from sim.correspondence import Animator, Correspondence, behavior_indices
 from sim.impacts import Impact
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
-from sim.state import BEHAVIOR_NAMES, STATE_NAMES
+from sim.state import BEHAVIOR_NAMES, STATE_NAMES, heading_frame
 from sim.world import World
 
 
@@ -28,8 +28,8 @@ def space(kset):
     return PoseSpace(kset)
 
 
-def test_heading_axes_follow_sim_api():
-    exc, ezc = heading_axes(np.array([0.0, np.pi / 2]))
+def test_heading_frame_follows_sim_api():
+    exc, ezc = heading_frame(-np.array([0.0, np.pi / 2]))  # psi = -theta_y
     np.testing.assert_allclose(ezc, [[0, 0, 1], [-1, 0, 0]], atol=1e-12)  # theta_y grows clockwise
     np.testing.assert_allclose(exc, np.cross([0, 1, 0], ezc), atol=1e-12)
 
@@ -42,7 +42,7 @@ def test_travelled_distance_along_the_heading_frame(kset):
     for k in range(steps + 1):
         t = k * dt
         theta_y = np.array([0.0, 0.7, 0.3 * t])  # the third one turns as it goes
-        exc, ezc = heading_axes(theta_y)
+        exc, ezc = heading_frame(-theta_y)
         speed = np.array([1.0, 1.0, 2.0 * t])  # the third one accelerates: D = t^2 there
         v = (fwd * speed)[:, None] * ezc + (side * speed)[:, None] * exc + [0.0, 0.5, 0.0]
         theta = np.column_stack([[0.1, -0.2, 0.0], theta_y, [0.3, 0.0, -0.4]])
