@@ -3,15 +3,23 @@
 Both run in this (the parent) process and the session in a child (:class:`SessionProcess`),
 so drawing never holds the loop's GIL. Each frame takes the latest shared-memory snapshot,
 turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the proxies of
-haptic handles, the HUD) and draws it; window keys become session
-commands (space: pause/resume, R: reset, S: slow motion x0.25, Esc: stop); mouse drags reach
-the session's ``mouse://`` device through a multiprocessing queue (render.mouse feeds).
+haptic handles, the HUD) and draws it; window keys become session commands (space:
+pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, Esc:
+stop); mouse drags reach the session's ``mouse://`` device through a multiprocessing queue
+(render.mouse feeds).
+
+The impacts key is the paper's experiment (§6.2, Figure 9) on the live character: a
+``mock://random-impacts`` device in the session from the start, armed by the ``impacts``
+command (:attr:`interact.session.DeviceEntry.armed_by`): closed until the key, then opened
+(its script starts then: the 54 conditions shuffled, one impact every 3 s), routed and
+recorded like any other device; the key again closes it.
 """
 
 from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -22,6 +30,10 @@ from interact.snapshot import COUPLED, NO_PROXY, RELEASED, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 MOUSE_URL = "mouse://default"
+IMPACTS_COMMAND = "impacts"
+# the paper's experiment: Figure 9's conditions in random order, the first 1 s after the key
+IMPACTS_URL = "mock://random-impacts?start=1&interval=3"
+IMPACTS_LABEL = "paper's impacts (I)"
 FPS = 60.0
 
 
@@ -29,15 +41,29 @@ def display_available() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def status_lines(s: Snapshot) -> list[str]:
+def window_available() -> bool:
+    """A display is set and a glfw OpenGL 3.3 window opens on it."""
+    if not display_available():
+        return False
+    from render.window import can_open
+
+    return can_open()
+
+
+def status_lines(s: Snapshot, labels: dict[int, str] | None = None) -> list[str]:
     """HUD lines: loop rate, lateness, overruns, and each device's state and rate (a
-    handle's coupling and the force it is sent)."""
+    handle's coupling and the force it is sent). ``labels`` name devices (by index)."""
     lines = [f"loop {s.loop_rate_hz:6.0f} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
-             f"overruns {s.overruns}" + ("  PAUSED" if s.paused else "")]
+             f"overruns {s.overruns}"]
     names = [d.get("name", "") for d in s.status.get("devices", [])]
+    labels = labels or {}
     for i in range(len(s.connected)):
-        name = names[i] if i < len(names) else f"device {i}"
-        state = ("ok" if s.connected[i] else "DISCONNECTED") + f" {s.device_rate_hz[i]:.0f} Hz"
+        name = labels.get(i) or (names[i] if i < len(names) else f"device {i}")
+        if s.device_off[i]:
+            state = "off"
+        else:
+            state = ("ok" if s.connected[i] else "DISCONNECTED") + \
+                f" {s.device_rate_hz[i]:.0f} Hz"
         if s.proxy_state[i] == COUPLED:
             state += f"  coupled, force {np.linalg.norm(s.feedback[i]):.1f} N"
         elif s.proxy_state[i] == RELEASED:
@@ -46,8 +72,10 @@ def status_lines(s: Snapshot) -> list[str]:
     return lines
 
 
-def render_snapshot(s: Snapshot) -> Any:
-    """The renderer's snapshot of ours (render.snapshot.Snapshot)."""
+def render_snapshot(s: Snapshot, labels: dict[int, str] | None = None,
+                    hint: list[str] | None = None) -> Any:
+    """The renderer's snapshot of ours (render.snapshot.Snapshot); ``hint`` lines go under
+    the status lines."""
     from render.snapshot import Snapshot as RenderSnapshot
 
     has_proxy = s.proxy_state != NO_PROXY
@@ -56,7 +84,8 @@ def render_snapshot(s: Snapshot) -> Any:
                           behavior=[BEHAVIOR_NAMES[k] for k in s.behavior.tolist()],
                           force=s.force, point=s.point,
                           proxy=s.proxy[has_proxy] if has_proxy.any() else None,
-                          proxy_radius=s.proxy_radius[has_proxy], status=status_lines(s))
+                          proxy_radius=s.proxy_radius[has_proxy],
+                          status=status_lines(s, labels) + (hint or []))
 
 
 def _pose_fn() -> Any:
@@ -69,54 +98,106 @@ def _pose_fn() -> Any:
         return None
 
 
-def with_mouse(opts: SessionOptions) -> SessionOptions:
-    """Add the window's ``mouse://`` device unless the user already listed one."""
-    if any(e.url.startswith("mouse://") for e in opts.devices):
-        return opts
-    from dataclasses import replace
+def with_window_devices(opts: SessionOptions, impacts_url: str = IMPACTS_URL) -> SessionOptions:
+    """Add the window's own devices: ``mouse://`` (unless the user listed one) and the
+    impacts key's random impacts, armed by the ``impacts`` command (unless one is)."""
+    extra = []
+    if not any(e.url.startswith("mouse://") for e in opts.devices):
+        extra.append(DeviceEntry(MOUSE_URL))
+    if not any(e.armed_by == IMPACTS_COMMAND for e in opts.devices):
+        extra.append(DeviceEntry(impacts_url, armed_by=IMPACTS_COMMAND))
+    return replace(opts, devices=[*opts.devices, *extra]) if extra else opts
 
-    return replace(opts, devices=[*opts.devices, DeviceEntry(MOUSE_URL)])
+
+def mouse_feeds(opts: SessionOptions) -> list[str]:
+    """The feed names of the session's ``mouse://FEED`` devices."""
+    return sorted({e.url.split("://", 1)[1].split("?")[0] or "default"
+                   for e in opts.devices if e.url.startswith("mouse://")})
 
 
-def run_windowed(opts: SessionOptions, mouse: bool = True) -> SessionResult | None:
+class LiveView:
+    """The window on a running :class:`SessionProcess`: :meth:`frame` draws its latest
+    snapshot and turns the user's keys into commands; :meth:`run` does so at ``FPS``."""
+
+    def __init__(self, proc: SessionProcess, size: tuple[int, int] = (1280, 720),
+                 title: str = "interact run", hint: list[str] | None = None,
+                 visible: bool = True) -> None:
+        from render.mouse import PokeFeed, Poker
+        from render.snapshot import SceneBuilder
+        from render.window import Window
+
+        self.proc = proc
+        self.hint = hint or []
+        self.impacts = [i for i, e in enumerate(proc.opts.devices)
+                        if e.armed_by == IMPACTS_COMMAND]
+        self.labels = dict.fromkeys(self.impacts, IMPACTS_LABEL)
+        feeds = sorted(proc.feeds)
+        self.local = PokeFeed()  # pokes nobody routes (no mouse device) are drained, dropped
+        poker = Poker(PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local)
+        self.win = Window(size, title=title, builder=SceneBuilder(pose_fn=_pose_fn()),
+                          poker=poker, visible=visible)
+        self.last: Snapshot | None = None
+        self.slow = False
+        self.frames = 0
+
+    def frame(self) -> None:
+        snap = self.proc.snapshot()
+        if snap is not None:
+            self.last = snap
+            self.win.paused = snap.paused  # the HUD says what the session does
+            self.win.draw(render_snapshot(snap, self.labels, self.hint))
+            self.frames += 1
+        self.local.drain()
+        for e in self.win.events():
+            self._on_event(e)
+
+    def _on_event(self, e: str) -> None:
+        send = self.proc.send
+        if e == "pause":
+            send("resume" if self.last is not None and self.last.paused else "pause")
+        elif e == "reset":
+            send("reset")
+        elif e == "slow":
+            self.slow = not self.slow
+            send("speed 0.25" if self.slow else "speed 1")
+        elif e == IMPACTS_COMMAND and self.impacts:
+            send(IMPACTS_COMMAND)
+        elif e == "quit":
+            send("stop")
+
+    def run(self, duration: float | None = None) -> None:
+        """Frames until the window closes or the session ends (or ``duration`` s pass)."""
+        period = 1.0 / FPS
+        start = time.perf_counter()
+        while not self.win.closed and self.proc.running and (
+                duration is None or time.perf_counter() - start < duration):
+            t = time.perf_counter()
+            self.frame()
+            delay = period - (time.perf_counter() - t)
+            if delay > 0:
+                time.sleep(delay)
+
+    def close(self) -> None:
+        self.win.close()
+
+    def __enter__(self) -> LiveView:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact run",
+                 hint: list[str] | None = None) -> SessionResult | None:
     """The session in a child process, the window here; returns when either ends.
-    ``mouse``: add the ``mouse://`` device (not for replays, which replay what was recorded)."""
-    from render.mouse import PokeFeed, Poker
-    from render.snapshot import SceneBuilder
-    from render.window import Window
-
-    if mouse:
-        opts = with_mouse(opts)
-    feeds = sorted({e.url.split("://", 1)[1].split("?")[0] or "default"
-                    for e in opts.devices if e.url.startswith("mouse://")})
-    proc = SessionProcess(opts, feeds=feeds).start()
+    ``live``: add the window's devices (the mouse, the impacts key); not for replays, which
+    replay what was recorded."""
+    if live:
+        opts = with_window_devices(opts)
+    proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
     try:
-        local = PokeFeed()  # pokes nobody routes (no mouse device) are drained and dropped
-        poker = Poker(PokeFeed(proc.feed_queue(feeds[0])) if feeds else local)
-        with Window(builder=SceneBuilder(pose_fn=_pose_fn()), poker=poker,
-                    title="interact run") as win:
-            paused = slow = False
-            period = 1.0 / FPS
-            while not win.closed and proc.running:
-                t = time.perf_counter()
-                snap = proc.snapshot()
-                if snap is not None:
-                    win.draw(render_snapshot(snap))
-                local.drain()
-                for e in win.events():
-                    if e == "pause":
-                        paused = not paused
-                        proc.send("pause" if paused else "resume")
-                    elif e == "reset":
-                        proc.send("reset")
-                    elif e == "slow":
-                        slow = not slow
-                        proc.send("speed 0.25" if slow else "speed 1")
-                    elif e == "quit":
-                        proc.send("stop")
-                delay = period - (time.perf_counter() - t)
-                if delay > 0:
-                    time.sleep(delay)
+        with LiveView(proc, title=title, hint=hint) as view:
+            view.run()
     finally:
         result = proc.stop()  # also on Ctrl-C here: the child closes its recording
         proc.close()

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 
 import glfw
@@ -41,6 +42,32 @@ _KEYS = {
 }
 
 
+def _gl33_hints(visible: bool) -> None:
+    glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+    glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+    glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+    glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+    glfw.window_hint(glfw.VISIBLE, visible)
+
+
+def can_open() -> bool:
+    """Whether a :class:`Window` can open here: glfw starts on the display and gives an
+    OpenGL 3.3 core context (a hidden 16 x 16 probe, closed at once)."""
+    with warnings.catch_warnings():  # pyGLFW warns about what we only ask
+        warnings.simplefilter("ignore")
+        if not glfw.init():
+            return False
+        try:
+            _gl33_hints(visible=False)
+            handle = glfw.create_window(16, 16, "interact probe", None, None)
+            if not handle:
+                return False
+            glfw.destroy_window(handle)
+            return True
+        finally:
+            glfw.terminate()
+
+
 class Window:
     """A glfw window with an orbit camera, HUD and mouse poking; use as a context manager."""
 
@@ -50,11 +77,7 @@ class Window:
         if not glfw.init():
             raise UserError("cannot open a window: no display (set DISPLAY, run under "
                             "xvfb-run, or use --headless)")
-        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
-        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
-        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
-        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        glfw.window_hint(glfw.VISIBLE, visible)
+        _gl33_hints(visible)
         self.handle = glfw.create_window(int(size[0]), int(size[1]), title, None, None)
         if not self.handle:
             glfw.terminate()

@@ -10,12 +10,14 @@ import sys
 
 import pytest
 
+from interact.frontend import IMPACTS_URL
 from interact.recorder import read_recording
 
 
 def test_run_opens_the_window_when_a_display_exists(tmp_path, repo):
     """With a display and no --headless, `interact run` draws the session in the renderer's
-    window (this process) while the loop runs in its own; the mouse device is added."""
+    window (this process) while the loop runs in its own; the window's devices are added:
+    the mouse, and the impacts key's random impacts (closed until the key)."""
     xvfb_run = shutil.which("xvfb-run")
     if xvfb_run is None:
         pytest.skip("no xvfb-run (./dev.sh installs xvfb)")
@@ -29,7 +31,8 @@ def test_run_opens_the_window_when_a_display_exists(tmp_path, repo):
     got = read_recording(rec)
     devices = json.loads(got.session["devices"])
     assert [d["url"] for d in devices] == ["mock://impacts?t=0.5&magnitude=strong",
-                                           "mouse://default"]
+                                           "mouse://default", IMPACTS_URL]
+    assert devices[2]["armed_by"] == "impacts" and not got.topic("/devices/2/samples")
     assert len(got.topic("/forces/applied")) >= 100
 
 

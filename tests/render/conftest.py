@@ -1,13 +1,7 @@
-"""Fixtures for the renderer's tests: one headless EGL renderer, and an X display (Xvfb,
-started here when there is no DISPLAY) for the glfw window tests."""
+"""Fixtures for the renderer's tests: one headless EGL renderer (the X display for the glfw
+window tests is tests/conftest.py's ``display``)."""
 
 from __future__ import annotations
-
-import os
-import shutil
-import subprocess
-import time
-from pathlib import Path
 
 import pytest
 
@@ -19,32 +13,3 @@ def off():
     """A small single-sample headless renderer (its depth buffer can be read)."""
     with Offscreen((240, 180), samples=0) as o:
         yield o
-
-
-@pytest.fixture(scope="session")
-def display():
-    """An X display for glfw: the caller's DISPLAY, else an Xvfb we start (skip if absent)."""
-    if os.environ.get("DISPLAY"):
-        yield os.environ["DISPLAY"]
-        return
-    xvfb = shutil.which("Xvfb")
-    if xvfb is None:
-        pytest.skip("no DISPLAY and no Xvfb (./dev.sh installs xvfb)")
-    n = next(i for i in range(90, 200) if not Path(f"/tmp/.X11-unix/X{i}").exists()
-             and not Path(f"/tmp/.X{i}-lock").exists())
-    proc = subprocess.Popen([xvfb, f":{n}", "-screen", "0", "800x600x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    sock = Path(f"/tmp/.X11-unix/X{n}")
-    deadline = time.monotonic() + 10
-    while not sock.exists():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            pytest.fail(f"Xvfb :{n} did not start")
-        time.sleep(0.05)
-    os.environ["DISPLAY"] = f":{n}"
-    try:
-        yield f":{n}"
-    finally:
-        del os.environ["DISPLAY"]
-        proc.terminate()
-        proc.wait(timeout=5)

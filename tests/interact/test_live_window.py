@@ -1,0 +1,92 @@
+"""The live session's window (under Xvfb), driven through its own callbacks: the impacts key
+starts and stops the paper's experiment on the live character, recorded and replayable;
+the HUD says PAUSED once, as the session says."""
+
+from __future__ import annotations
+
+import glfw
+import numpy as np
+
+from devices.mock import FIG9_DIR_DEG, FIG9_H, FIG9_POS_DEG, impact_presets
+from interact.frontend import (
+    IMPACTS_LABEL,
+    LiveView,
+    mouse_feeds,
+    status_lines,
+    with_window_devices,
+)
+from interact.recorder import read_recording
+from interact.replay import plan_from_mcap
+from interact.session import SessionOptions, SessionProcess, run_session
+
+FAST_IMPACTS = "mock://random-impacts?start=0.2&interval=0.5&seed=4"  # the key's, sooner
+
+
+def _press(view: LiveView, key: int, seconds: float) -> None:
+    view.win._on_key(view.win.handle, key, 0, glfw.PRESS, 0)
+    view.run(seconds)
+
+
+def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_path, cfg,
+                                                                          display):
+    rec = tmp_path / "impacts.mcap"
+    opts = with_window_devices(SessionOptions(sim=cfg, clock="wall", record=str(rec)),
+                               impacts_url=FAST_IMPACTS)
+    assert [(e.url, e.armed_by) for e in opts.devices] == [("mouse://default", None),
+                                                           (FAST_IMPACTS, "impacts")]
+    proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
+    try:
+        with LiveView(proc, size=(320, 240), visible=False) as view:
+            view.run(0.3)
+            assert view.last.device_off[1] and f"{IMPACTS_LABEL}: off" in \
+                status_lines(view.last, view.labels)
+            _press(view, glfw.KEY_I, 1.0)  # on: impacts 0.2 s and 0.7 s later
+            on = view.last
+            _press(view, glfw.KEY_SPACE, 0.2)  # pause: the HUD says so, once
+            paused = view.last
+            hud = "\n".join(text for _, text in view.win._scene.hud)
+            _press(view, glfw.KEY_SPACE, 0.1)
+            _press(view, glfw.KEY_I, 0.3)  # off again
+            off = view.last
+            assert view.frames > 20
+    finally:
+        result = proc.stop()
+        proc.close()
+    assert result is not None and result.error is None
+    assert not on.device_off[1] and on.connected[1]
+    assert paused.paused and view.win.paused is False and hud.count("PAUSED") == 1
+    assert off.device_off[1]
+    got = read_recording(rec)
+    cmds = [(e["tick"], e["message"]) for e in got.topic("/session/events")
+            if e["kind"] == "command"]
+    assert [c for _, c in cmds] == ["impacts", "pause", "resume", "impacts"]
+    t_on, t_off = cmds[0][0], cmds[-1][0]
+    samples = got.topic("/devices/1/samples")  # recorded like any device, only while on
+    assert samples and all(t_on <= s["tick"] <= t_off for s in samples)
+    hits = {}
+    for s in samples:
+        if "impact" in s.get("extras", {}):
+            hits.setdefault(s["extras"]["impact"], s)
+    assert {0, 1} <= set(hits)
+    presets = impact_presets()
+    for s in hits.values():  # Figure 9 conditions
+        ex = s["extras"]
+        assert ex["pos_deg"] in FIG9_POS_DEG and ex["dir_deg"] in FIG9_DIR_DEG
+        assert ex["h"] in FIG9_H and ex["magnitude"] == presets[ex["strength"]]
+    assert 150 <= hits[0]["tick"] - t_on <= 300  # 0.2 s after the key (and a poll)
+    # routed like any other device: the impact's force on character 0
+    pushed = [r for m in got.topic("/forces/applied") for r in m["routes"] if r["device"] == 1]
+    mags = {round(float(np.linalg.norm(r["force"]))) for r in pushed}
+    assert round(hits[0]["extras"]["magnitude"]) in mags and all(r["character"] == 0
+                                                                 for r in pushed)
+    # and the recording replays: the same key presses, the same impacts, the same motion
+    plan = plan_from_mcap(rec)
+    again = tmp_path / "again.mcap"
+    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
+                               devices=plan.devices, clock="sim", speed=None,
+                               max_ticks=plan.ticks, record=str(again),
+                               commands_at=plan.commands_at))
+    def states(recording):  # by tick: ``t`` is wall time in the live session
+        return {m["tick"]: m["characters"] for m in recording.topic("/characters/state")}
+
+    assert states(got) == states(read_recording(again)) and len(states(got)) > 150
