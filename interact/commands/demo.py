@@ -1,8 +1,11 @@
 """``interact demo``: the main job on the embedded default — the paper's impacts.
 
-Six characters of configs/paper.toml each take one impact of the paper's Figure 9 family
-(weak and strong, straight and off-axis, high and low) on the simulated clock. Headless, the
-run is rendered to ``out/demo.mp4`` and a contact sheet of key frames, ``out/demo.png``, and a
+With a display (DISPLAY set and a glfw window opens) and without ``--headless``: the live
+windowed session on one character of configs/paper.toml, to poke with the mouse, with the
+paper's experiment (random Figure 9 impacts, one every 3 s) on the I key; the HUD says which
+keys do what. Otherwise six characters each take one impact of the paper's Figure 9 family
+(weak and strong, straight and off-axis, high and low) on the simulated clock; the run is
+rendered to ``out/demo.mp4`` and a contact sheet of key frames, ``out/demo.png``, and a
 summary says how each character reacted.
 """
 
@@ -23,22 +26,67 @@ DEMO_IMPACTS = (
 )
 
 
+HEADLESS_DURATION = 12.0  # s simulated
+HINT = ["interact demo: drag the character to push it",
+        "I: the paper's impacts (Figure 9, one every 3 s), I again to stop"]
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="the paper's impacts on six characters (headless)",
+    p = sub.add_parser("demo", help="the paper's impacts: a window to poke a character (with "
+                                    "a display), else six characters rendered headless",
                        description=__doc__.splitlines()[0])
     p.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
-    p.add_argument("--duration", type=float, default=12.0, metavar="S")
-    p.add_argument("--out", default="out", metavar="DIR", help="where demo.mp4/png go")
-    p.add_argument("--size", default="1280x720", help="video size WIDTHxHEIGHT")
-    p.add_argument("--fps", type=float, default=30.0)
-    p.add_argument("--no-video", action="store_true", help="only simulate and summarise")
+    p.add_argument("--headless", action="store_true",
+                   help="the headless run even with a display")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help=f"headless: seconds simulated (default {HEADLESS_DURATION:g}); "
+                        "window: close after S seconds (default: when you close it)")
+    p.add_argument("--out", default="out", metavar="DIR",
+                   help="headless: where demo.mp4/png go")
+    p.add_argument("--size", default="1280x720", help="headless video size WIDTHxHEIGHT")
+    p.add_argument("--fps", type=float, default=30.0, help="headless video frame rate")
+    p.add_argument("--no-video", action="store_true",
+                   help="headless: only simulate and summarise")
     p.set_defaults(func=run)
 
 
+def use_window(args: argparse.Namespace) -> bool:
+    """The window unless --headless, when a display is there and a window opens on it."""
+    from interact.frontend import window_available
+
+    return not args.headless and window_available()
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.duration is not None and not args.duration > 0:
+        from interact.errors import UserError
+
+        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    return _windowed(args) if use_window(args) else _headless(args)
+
+
+def _windowed(args: argparse.Namespace) -> int:
+    """The live session on one character, in the window, until it closes."""
+    import sys
+
+    from interact.commands.run import finish
+    from interact.frontend import run_windowed
+    from interact.session import SessionOptions, load_session_config
+
+    cfg, _, _ = load_session_config(args.config)
+    print(f"interact demo: one character of {cfg.source} in a window: drag it to push it, "
+          "I for the paper's impacts, space pause, R reset, Esc quit", flush=True)
+    opts = SessionOptions(sim=cfg, n_characters=1, clock="wall", duration=args.duration,
+                          source="demo", argv=sys.argv[1:])
+    return finish(run_windowed(opts, title="interact demo", hint=HINT), quiet=False)
+
+
+def _headless(args: argparse.Namespace) -> int:
     from interact.commands.simulate import build_world
     from sim import scenario
 
+    if args.duration is None:
+        args.duration = HEADLESS_DURATION
     specs = [f"{spec},id={i}" for i, (_, spec) in enumerate(DEMO_IMPACTS)]
     world_args = argparse.Namespace(config=args.config, dt=None, characters=len(specs),
                                     duration=args.duration, impact=specs)
