@@ -97,9 +97,6 @@ class Controller:
         self.stand_angle = np.zeros(n)
         self.stand_twist = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
         self.stand_pivot = np.zeros((n, 3))
-        # Outputs of the last step, kept for recording: friction force and CoP torques.
-        self.foot_force = np.zeros((n, 3))
-        self.cop_torque = np.zeros((n, 2))
 
     @property
     def all_upright(self) -> bool:
@@ -229,10 +226,6 @@ class Controller:
         torque[m, 0] = ay * fz + tau_sag * c - tau_lat * s
         torque[m, 1] = az * fx - ax * fz + tau_y
         torque[m, 2] = -ay * fx - tau_sag * s - tau_lat * c
-        self.foot_force[m, 0] = fx
-        self.foot_force[m, 2] = fz
-        self.cop_torque[m, 0] = tau_sag
-        self.cop_torque[m, 1] = tau_lat
 
     def _brake(self, kin, mask, force, torque) -> None:
         """PD braking while falling and lying: damp the slide and the spin, and once down,
