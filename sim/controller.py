@@ -44,6 +44,7 @@ from sim.state import (
     STANDING_UP,
     UPRIGHT,
     WALK_AND_FALL,
+    tilt_angle,
     wrap_angle,
 )
 
@@ -102,10 +103,6 @@ class Controller:
     def all_upright(self) -> bool:
         return self._all_upright
 
-    def tilt(self, kin: Kinematics) -> np.ndarray:
-        """Total tilt angle of e_yr from the vertical."""
-        return np.arccos(np.minimum(np.maximum(kin.rot[:, 1, 1], -1.0), 1.0))
-
     def foot_point(self, kin: Kinematics) -> np.ndarray:
         """The virtual foot point: the soles, along −e_yr from the centre of mass."""
         return kin.r - self.cfg.character.com_height * kin.rot[:, :, 1]
@@ -116,7 +113,7 @@ class Controller:
     def update_states(self, t: float, kin: Kinematics, behavior: np.ndarray) -> np.ndarray:
         """Advance the state machine; returns the mask of characters whose state changed."""
         k = self.cfg.controller
-        tilt = self.tilt(kin)
+        tilt = tilt_angle(kin.rot)
         if self._all_upright and not (tilt > k.fall_tilt).any():
             return self._no_change
         speed = np.linalg.norm(kin.v, axis=1)
@@ -234,15 +231,16 @@ class Controller:
         k = self.cfg.controller
         vh = kin.v[mask] * np.array([1.0, 0.0, 1.0])
         force[mask] = _clamp_norm(-k.brake_kd * vh, k.max_leg_force)
-        eyr = kin.rot[mask, :, 1]
-        tilt = np.arccos(np.clip(eyr[:, 1], -1.0, 1.0))
+        rot = kin.rot[mask]
+        eyr = rot[:, :, 1]
+        tilt = tilt_angle(rot)
         down = tilt > k.lying_tilt
         axis = np.cross(E_Y, eyr)
         axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
         lie = np.where(down, k.lying_kp * (0.5 * np.pi - tilt), 0.0)[:, None] * axis
         # And roll about the body's long axis onto the nearer of face up and face down, as
         # the convex sides of §6.1 intend: a body lying on its side would never stand up.
-        ezr = kin.rot[mask, :, 2]
+        ezr = rot[:, :, 2]
         face = np.where(ezr[:, 1] >= 0.0, 1.0, -1.0)[:, None] * E_Y
         roll = np.where(down, k.lying_kp, 0.0)[:, None] * np.cross(ezr, face)
         kd = np.where(down, k.lying_kd, k.brake_rot_kd)[:, None]

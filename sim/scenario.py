@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.state import FALLING, STATE_NAMES, CharacterState
+from sim.state import FALLING, STATE_NAMES, CharacterState, tilt_angle
 from sim.world import World
 
 
@@ -66,7 +66,7 @@ def run(
             prev = ctrl_state.copy()
         if k % sample_every == 0 or k == steps:
             s = world.state()
-            tilt = np.arccos(np.clip(s.rot[:, 1, 1], -1.0, 1.0))
+            tilt = tilt_angle(s.rot)
             summary.peak_tilt = np.maximum(summary.peak_tilt, tilt)
             if on_sample:
                 on_sample(world, s)

@@ -48,6 +48,12 @@ class CharacterState:
         return len(self.r)
 
 
+def tilt_angle(rot: np.ndarray) -> np.ndarray:
+    """Angle of e_yr from the vertical for orientations ``rot`` (N, 3, 3): 0 upright,
+    π/2 lying, π upside down."""
+    return np.arccos(np.minimum(np.maximum(rot[:, 1, 1], -1.0), 1.0))
+
+
 def heading_angle(quat: np.ndarray) -> np.ndarray:
     """ψ, the twist of ``quat`` (N, 4) about the vertical: e_zc = (sin ψ, 0, cos ψ).
     ψ is counter-clockwise seen from above; θy = −ψ."""
