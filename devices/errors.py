@@ -1,11 +1,11 @@
-"""Device errors: every one the user can fix is an :class:`interact.errors.UserError`.
+"""Device errors: every one the user can fix is an :class:`common.errors.UserError`.
 
 The CLI prints those as one line, so each message names the URL or port and says what to do.
 """
 
 from __future__ import annotations
 
-from interact.errors import UserError
+from common.errors import UserError
 
 
 class DeviceError(UserError):

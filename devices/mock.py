@@ -28,10 +28,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from common.configfile import CONFIG_DIR, load_toml
 from devices.base import Device, DeviceSpec, Option
 from devices.errors import DeviceOptionError
 from devices.samples import Sample
-from interact.configfile import CONFIG_DIR, load_toml
 
 FIG9_POS_DEG = (-45.0, 0.0, 45.0)
 FIG9_DIR_DEG = (-45.0, 0.0, 45.0)
@@ -43,7 +43,7 @@ FIGURE9_CONDITIONS: tuple[tuple[float, float, float, str], ...] = tuple(
 
 
 def impact_presets(path: Path | None = None) -> dict[str, float]:
-    """``[impacts]`` weak, strong (N) and duration (s) from configs/paper.toml, if present."""
+    """``[impacts]`` weak, strong (N) and duration (s) of a config (the shipped paper.toml)."""
     out = {"weak": 100.0, "strong": 600.0, "duration": 0.1}
     p = path or CONFIG_DIR / "paper.toml"
     if p.is_file():
@@ -231,15 +231,22 @@ class SineMock(ConstantMock):
         return w + s[:, None] * self._amp, None
 
 
-class _ImpactMock(_ForceMock):
-    """Base of the impact mocks: a time-sorted list of :class:`Impact`; zero between them."""
+class ImpactMock(_ForceMock):
+    """Base of the impact mocks: a time-sorted list of :class:`Impact`; zero between them.
+
+    ``weak`` and ``strong`` mean the session's presets: the session sets :attr:`presets`
+    from its config's ``[impacts]`` before opening; alone, the shipped paper.toml's apply.
+    """
+
+    presets: dict[str, float] | None = None
 
     SHAPE = Option("shape", str, "square", "pulse shape: square or halfsine",
                    choices=("square", "halfsine"))
 
     def _connect(self) -> None:
         super()._connect()
-        self.presets = impact_presets()
+        if self.presets is None:
+            self.presets = impact_presets()
         self.impacts: list[Impact] = []
         self._next_impact = 0
 
@@ -298,7 +305,7 @@ class _ImpactMock(_ForceMock):
         return m, None
 
 
-class ImpactsMock(_ImpactMock):
+class ImpactsMock(ImpactMock):
     """Scripted impacts: one family from the URL (``t``, ``repeat``, ``count``) or a list
     from a TOML file (``file=``: ``[[impact]] t, magnitude|force, pos_deg, dir_deg, h,
     duration``)."""
@@ -306,7 +313,7 @@ class ImpactsMock(_ImpactMock):
     description = "scripted impacts (time, force, duration, body point)"
     OPTIONS = (
         _Generated.RATE_OPTION,
-        _ImpactMock.SHAPE,
+        ImpactMock.SHAPE,
         Option("t", float, 1.0, "time of the first impact (s after open)", min=0.0),
         Option("magnitude", str, "strong", "weak, strong (configs/paper.toml) or N"),
         Option("force", str, "", "explicit force fx,fy,fz (N, heading frame) instead of "
@@ -366,7 +373,7 @@ class ImpactsMock(_ImpactMock):
                       strength=strength)
 
 
-class RandomImpactsMock(_ImpactMock):
+class RandomImpactsMock(ImpactMock):
     """The paper's experiment (§6.2, Figure 9): impacts drawn from the 54 conditions
     θpos, θdir ∈ {−45°, 0°, 45°}, h ∈ {0, 0.5, 1} m, weak/strong. ``draw=shuffle`` (default)
     uses every condition once per 54 impacts, in random order; ``uniform`` draws each
@@ -375,7 +382,7 @@ class RandomImpactsMock(_ImpactMock):
     description = "random impacts from the paper's 54 Figure 9 conditions"
     OPTIONS = (
         _Generated.RATE_OPTION,
-        _ImpactMock.SHAPE,
+        ImpactMock.SHAPE,
         Option("seed", int, 0, "random seed"),
         Option("start", float, 1.0, "time of the first impact (s after open)", min=0.0),
         Option("interval", float, 3.0, "time between impacts (s)", min=0.0,

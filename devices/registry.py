@@ -31,11 +31,11 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
+from common.configfile import CONFIG_DIR, Section, load_toml
 from devices.base import COMMON_OPTIONS, Device, DeviceSpec, resolve_options
 from devices.calibration import Calibration, six_vector
 from devices.clock import Clock
 from devices.errors import DeviceError, DeviceOptionError
-from interact.configfile import CONFIG_DIR, Section, load_toml
 
 ENTRY_POINT_GROUP = "interact.devices"
 
@@ -52,6 +52,7 @@ BUILTIN: dict[str, str] = {
     "godirect": "devices.drivers.godirect:GoDirectDevice",
     "falcon": "devices.drivers.falcon:FalconDevice",
     "diy-handle": "devices.drivers.diy_handle:DIYHandleDevice",
+    "mouse": "devices.drivers.mouse:MouseDevice",
 }
 
 _runtime: dict[str, type[Device]] = {}

@@ -15,13 +15,13 @@ from typing import Any
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
 
+    from common.timing import calls_per_second
     from devices.drivers import falcon_kinematics as kin
     from devices.drivers.diy_handle import STATE, FrameParser, encode_frame, state_payload
     from devices.drivers.falcon import decode_frame
     from devices.drivers.falcon import encode_frame as falcon_frame
     from devices.drivers.godirect import FrameAssembler, checksum, frame_to_reports
     from devices.drivers.spacemouse import parse_report
-    from interact.commands.bench import calls_per_second
     from sim.config import load_sim_config
     from sim.coupling import CouplingConfig, VirtualCoupling, proxies
     from sim.world import World

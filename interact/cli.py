@@ -1,7 +1,7 @@
 """The ``interact`` command: one parser, subcommands registered from ``interact.commands``.
 
 Each subcommand module exposes ``register(subparsers)`` and sets ``func`` on its parser.
-User errors (:class:`interact.errors.UserError`) become one line on stderr and exit code 2.
+User errors (:class:`common.errors.UserError`) become one line on stderr and exit code 2.
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import argparse
 import importlib
 import sys
 
+from common.errors import UserError
 from interact import __version__
-from interact.errors import UserError
 
 # Subcommand modules, in the order ``interact --help`` lists them.
 COMMAND_MODULES = (

@@ -13,7 +13,7 @@ import csv
 from pathlib import Path
 from typing import Any
 
-from interact.errors import UserError
+from common.errors import UserError
 from interact.recorder import Recording
 
 _AXES = {3: ("x", "y", "z"), 4: ("w", "x", "y", "z")}

@@ -6,7 +6,7 @@ turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the
 haptic handles, the HUD) and draws it; window keys become session commands (space:
 pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, Esc:
 stop); mouse drags reach the session's ``mouse://`` device through a multiprocessing queue
-(render.mouse feeds).
+(devices/drivers/mouse.py feeds).
 
 The impacts key is the paper's experiment (§6.2, Figure 9) on the live character: a
 ``mock://random-impacts`` device in the session from the start, armed by the ``impacts``
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from interact.session import DeviceEntry, SessionOptions, SessionProcess, SessionResult
 from interact.snapshot import COUPLED, NO_PROXY, RELEASED, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
@@ -122,7 +122,8 @@ class LiveView:
     def __init__(self, proc: SessionProcess, size: tuple[int, int] = (1280, 720),
                  title: str = "interact run", hint: list[str] | None = None,
                  visible: bool = True) -> None:
-        from render.mouse import PokeFeed, Poker
+        from devices.drivers.mouse import PokeFeed
+        from render.mouse import Poker
         from render.snapshot import SceneBuilder
         from render.window import Window
 
@@ -133,7 +134,7 @@ class LiveView:
         self.labels = dict.fromkeys(self.impacts, IMPACTS_LABEL)
         feeds = sorted(proc.feeds)
         self.local = PokeFeed()  # pokes nobody routes (no mouse device) are drained, dropped
-        poker = Poker(PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local)
+        poker = Poker((PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local).send)
         self.win = Window(size, title=title, builder=SceneBuilder(pose_fn=_pose_fn()),
                           poker=poker, visible=visible)
         self.last: Snapshot | None = None

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 STATE_COLORS = {"upright": "#4caf50", "falling": "#ff9800", "fallen": "#f44336",

@@ -43,7 +43,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from interact.errors import UserError
+from common.errors import UserError
 
 FORMAT = "interact-session/1"
 PROFILE = "interact"

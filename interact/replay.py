@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from common.errors import UserError
 from devices.base import Device, DeviceEvent, DeviceSpec
 from devices.samples import ForceSample, HandleSample, PoseSample, Sample
-from interact.errors import UserError
 from interact.recorder import FORMAT, Recording, read_recording
 from interact.router import Route
 from interact.session import DeviceEntry, load_session_config

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from interact.errors import ConfigError
+from common.errors import ConfigError
 from sim.config import CharacterConfig
 from sim.impacts import Impact, impact_geometry, surface_point
 from sim.state import CharacterState, heading_angle, heading_frame

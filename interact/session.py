@@ -37,12 +37,13 @@ from typing import Any
 import numpy as np
 
 import devices
+from common.configfile import Section, load_toml, parse_toml_text, resolve_config
+from common.errors import ConfigError, UserError
 from devices.base import Device, DeviceInfo
 from devices.errors import DeviceError
+from devices.mock import ImpactMock
 from devices.samples import Sample
 from interact import __version__
-from interact.configfile import Section, load_toml, parse_toml_text, resolve_config
-from interact.errors import ConfigError, UserError
 from interact.haptics import HapticLink
 from interact.loop import DEFAULT_MAX_CATCHUP, DEFAULT_SPIN_US, LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
@@ -365,6 +366,10 @@ class Session:
                     dev = e.feed(self.clock)
                 else:
                     dev = devices.create(e.url, clock=self.clock)
+                if isinstance(dev, ImpactMock):  # weak/strong mean this session's presets
+                    imp = self.cfg.impacts
+                    dev.presets = {"weak": imp.weak, "strong": imp.strong,
+                                   "duration": imp.duration}
                 if self.clock.simulated and dev._uses_thread():
                     raise UserError(f"{e.url}: reads real hardware on its own thread; it "
                                     "needs the wall clock (drop --sim-clock)")
@@ -886,8 +891,8 @@ def _child_main(opts: SessionOptions, shm_name: str, n_dev: int, commands: Any,
     from interact.snapshot import SnapshotBuffer
 
     _die_with_parent()
-    if feeds:  # the window's mouse pokes arrive on these queues (render.mouse feeds)
-        from render.mouse import PokeFeed, attach_feed
+    if feeds:  # the window's mouse pokes arrive on these queues (devices/drivers/mouse.py feeds)
+        from devices.drivers.mouse import PokeFeed, attach_feed
 
         for name, q in feeds.items():
             attach_feed(name, PokeFeed(q))
@@ -919,7 +924,7 @@ class SessionProcess:
     """A session in a child process: ``snapshot()`` to look, ``send()`` to command.
 
     ``feeds`` names the ``mouse://FEED`` feeds whose pokes come from this process: for each,
-    :meth:`feed_queue` is the queue to give the window's :class:`render.mouse.PokeFeed`."""
+    :meth:`feed_queue` is the queue to give the window's :class:`devices.drivers.mouse.PokeFeed`."""
 
     def __init__(self, opts: SessionOptions, feeds: Sequence[str] = ()) -> None:
         import multiprocessing as mp

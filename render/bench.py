@@ -20,8 +20,8 @@ def crowd(n: int, spacing: float = 1.6, seed: int = 0):
     forward kinematics runs every frame); every 7th leans and takes a push."""
     import numpy as np
 
+    from common import rotations as rot
     from render.snapshot import Snapshot
-    from sim import rotations as rot
     from sim.skeleton import load_skeleton
 
     side = int(np.ceil(np.sqrt(n)))

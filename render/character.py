@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from common import rotations as rot
 from render import scene as S
-from sim import rotations as rot
 from sim.skeleton import Skeleton, forward_kinematics
 
 COLORS = {

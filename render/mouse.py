@@ -1,122 +1,43 @@
-"""The mouse as a force device: a drag on the window becomes ``mouse://`` force samples.
+"""Poking with the mouse: press / drag / release on the window become pokes.
 
-:class:`Poker` turns press / drag / release (rays from the camera) into pokes: the press
-picks a body point on the drawn character (stored in the character's frame S_r, so it moves
-with the body); while the button is held the force is a spring from that point to the point
-under the cursor (on the plane through the picked point facing the camera), ``stiffness``
-N/m, at most ``max_force``; the release sends a zero force. Each poke goes into a
-:class:`PokeFeed`.
-
-:class:`MouseDevice` (``mouse://FEED``, default feed ``default``) reads a feed like any other
-force device: :meth:`devices.base.Device.force_samples` builds the samples, and ``extras``
-carry what the router needs (interact/router.py): ``character``, ``point_body`` (S_r, m) and
-``frame = "world"`` (the force vector is in the world frame). A session with the window in
-another process gives both ends the same queue (:func:`attach_feed` with a
-``multiprocessing`` queue); in one process the named feed is shared.
+:class:`Poker` turns rays from the camera into pokes: the press picks a body point on the
+drawn character (stored in the character's frame S_r, so it moves with the body); while the
+button is held the force is a spring from that point to the point under the cursor (on the
+plane through the picked point facing the camera), ``stiffness`` N/m, at most ``max_force``;
+the release sends a zero force. Each poke goes to a :data:`PokeSink`, in a session the
+``send`` of a ``mouse://`` device's feed (devices/drivers/mouse.py), so a poke is a force
+sample like any other and records and replays.
 """
 
 from __future__ import annotations
 
-import queue
-import threading
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from collections.abc import Callable
 
 import numpy as np
 
-from devices.base import Device, DeviceSpec, Option
+from common import rotations as rot
 from render.picking import pick
 from render.scene import Scene
 from render.snapshot import Snapshot
-from sim import rotations as rot
 
 DEFAULT_STIFFNESS = 600.0  # N/m: a 1 m drag pulls with 600 N (the paper's strong impact)
 DEFAULT_MAX_FORCE = 1000.0  # N
 
-
-@dataclass(frozen=True)
-class Poke:
-    """One poke sample: when (``t_ns``, the window's perf_counter clock), on whom, where
-    (S_r), and the world-frame force (zero on release)."""
-
-    t_ns: int
-    character: int
-    point_body: tuple[float, float, float]
-    force: tuple[float, float, float]
+PokeSink = Callable[[int, int, tuple[float, float, float], tuple[float, float, float]], None]
+"""Receives (t_ns on the window's perf_counter clock, character id, point in S_r, force)."""
 
 
-class PokeFeed:
-    """Pokes from a window to a mouse device; any queue with ``put`` and ``get_nowait``
-    (``queue.SimpleQueue``, ``multiprocessing.Queue``)."""
-
-    def __init__(self, q: Any = None) -> None:
-        self.q = q if q is not None else queue.SimpleQueue()
-
-    def put(self, poke: Poke) -> None:
-        self.q.put(poke)
-
-    def drain(self) -> list[Poke]:
-        out = []
-        while True:
-            try:
-                out.append(self.q.get_nowait())
-            except queue.Empty:
-                return out
-
-
-_FEEDS: dict[str, PokeFeed] = {}
-_FEEDS_LOCK = threading.Lock()
-
-
-def feed(name: str = "default") -> PokeFeed:
-    """The feed called ``name`` in this process (created on first use)."""
-    with _FEEDS_LOCK:
-        return _FEEDS.setdefault(name, PokeFeed())
-
-
-def attach_feed(name: str, f: PokeFeed) -> None:
-    """Make ``name`` refer to ``f`` (e.g. a feed over a multiprocessing queue)."""
-    with _FEEDS_LOCK:
-        _FEEDS[name] = f
-
-
-class MouseDevice(Device):
-    """``mouse://[FEED]``: force samples from pokes on the renderer's window."""
-
-    scheme: ClassVar[str] = "mouse"
-    kind: ClassVar[str] = "force"
-    description: ClassVar[str] = "forces from mouse drags on the window (render.mouse)"
-    OPTIONS: ClassVar[tuple[Option, ...]] = ()
-    SPEC: ClassVar[DeviceSpec] = DeviceSpec(max_force=DEFAULT_MAX_FORCE)
-
-    def _connect(self) -> None:
-        self._feed = feed(self.target or "default")
-        self.info.model = "mouse"
-        self.info.port = self.target or "default"
-
-    def _uses_thread(self) -> bool:
-        return False  # pokes are queued by the window; poll() drains them
-
-    def _pump(self) -> None:
-        pokes = self._feed.drain()
-        if not pokes:
-            return
-        raw = np.zeros((len(pokes), 6))
-        raw[:, :3] = [p.force for p in pokes]
-        extras = [{"character": p.character, "point_body": list(p.point_body),
-                   "frame": "world"} for p in pokes]
-        now = self.clock.now_ns()
-        samples = self.force_samples(raw, now, t_device=[p.t_ns * 1e-9 for p in pokes],
-                                     extras=extras)
-        self.queue.put_many(samples)
+def _drop(t_ns: int, character: int, point_body: tuple[float, float, float],
+          force: tuple[float, float, float]) -> None:
+    """The sink of a window that nobody routes pokes from."""
 
 
 class Poker:
-    """Press / drag / release on the window -> pokes in a feed, and what to draw of them."""
+    """Press / drag / release on the window -> pokes to a sink, and what to draw of them."""
 
-    def __init__(self, f: PokeFeed | None = None, stiffness: float = DEFAULT_STIFFNESS,
+    def __init__(self, sink: PokeSink = _drop, stiffness: float = DEFAULT_STIFFNESS,
                  max_force: float = DEFAULT_MAX_FORCE) -> None:
-        self.feed = f if f is not None else feed()
+        self.sink = sink
         self.stiffness = stiffness
         self.max_force = max_force
         self.index: int | None = None  # the poked character's row in the snapshots
@@ -173,8 +94,7 @@ class Poker:
         if not self.active:
             return
         self.force = np.zeros(3)
-        self.feed.put(Poke(t_ns, self.character, tuple(self.point_body.tolist()),
-                           (0.0, 0.0, 0.0)))
+        self.sink(t_ns, self.character, tuple(self.point_body.tolist()), (0.0, 0.0, 0.0))
         self.index = None
 
     def visual(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -193,5 +113,4 @@ class Poker:
         if mag > self.max_force:
             f *= self.max_force / mag
         self.force = f
-        self.feed.put(Poke(t_ns, self.character, tuple(self.point_body.tolist()),
-                           tuple(f.tolist())))
+        self.sink(t_ns, self.character, tuple(self.point_body.tolist()), tuple(f.tolist()))

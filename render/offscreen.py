@@ -12,7 +12,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from render.camera import Camera
 from render.renderer import Renderer
 from render.scene import Scene

@@ -14,7 +14,7 @@ import math
 import moderngl
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from render import meshes, shaders
 from render.camera import Camera
 from render.font import FontAtlas, build_atlas

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from common import rotations as rot
 from render import scene as S
 from render.character import CharacterModel
-from sim import rotations as rot
 from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
 
 # Force arrows: length per newton, with a floor so that a light touch still shows.

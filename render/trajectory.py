@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from render.camera import Camera
 from render.snapshot import SceneBuilder, Snapshot
 from sim.state import CharacterState
@@ -103,39 +103,6 @@ class Trajectory:
                    np.array([[BEHAVIOR_NAMES[k] for k in s.behavior] for s in states],
                             dtype=object), source)
 
-    @classmethod
-    def from_recording(cls, path: str | Path) -> Trajectory:
-        """From a session recording (MCAP, interact/recorder.py): the ``/characters/state``
-        samples, with each one's force from ``/forces/applied`` of the same tick."""
-        from interact.recorder import read_recording
-
-        rec = read_recording(path, topics={"/characters/state", "/forces/applied"})
-        states = rec.topic("/characters/state")
-        if not states:
-            raise UserError(f"{path}: the recording has no /characters/state messages")
-        n = len(states[0]["characters"])
-        if any(len(m["characters"]) != n for m in states):
-            raise UserError(f"{path}: the number of characters changes during the recording")
-        applied = {m["tick"]: m["characters"] for m in rec.topic("/forces/applied")}
-        tn = len(states)
-        force, point = np.zeros((tn, n, 3)), np.zeros((tn, n, 3))
-        for k, m in enumerate(states):
-            for c in applied.get(m["tick"], []):
-                force[k, c["id"]], point[k, c["id"]] = c["force"], c["point"]
-
-        def field(name: str) -> np.ndarray:
-            return np.array([[c[name] for c in m["characters"]] for m in states], float)
-
-        def names(name: str) -> np.ndarray:
-            return np.array([[c[name] for c in m["characters"]] for m in states], dtype=object)
-
-        t = np.array([m.get("sim_time", m["t"]) for m in states], float)
-        quat = field("quat")
-        quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
-        ids = np.array([c["id"] for c in states[0]["characters"]])
-        return cls(t, ids, field("r"), quat, field("rdot"), field("theta"), force, point,
-                   names("state"), names("behavior"), str(path))
-
     def snapshot(self, t: float) -> Snapshot:
         """The characters at time ``t`` (clamped to the file's span): positions and
         orientations interpolated, the rest (velocities, angles, states, force) of the sample
@@ -160,19 +127,6 @@ class Trajectory:
         frame is the first sample, the last is within one frame of the end."""
         count = int(math.floor(self.duration / speed * fps + 1e-9)) + 1
         return self.t[0] + np.arange(count) * (speed / fps)
-
-
-def load_trajectory(path: str | Path) -> Trajectory:
-    """A trajectory CSV of ``interact simulate`` / ``interact replay``, or a session
-    recording (``.mcap``)."""
-    from sim.trajectory import read_trajectory
-
-    p = Path(path)
-    if not p.is_file():
-        raise UserError(f"{p}: no such file")
-    if p.suffix.lower() == ".mcap":
-        return Trajectory.from_recording(p)
-    return Trajectory.from_columns(read_trajectory(p), str(p))
 
 
 def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarray:

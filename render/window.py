@@ -21,7 +21,7 @@ import glfw
 import moderngl
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from render.camera import Camera
 from render.mouse import Poker
 from render.offscreen import RenderTarget, release_egl_current

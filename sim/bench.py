@@ -14,7 +14,7 @@ COUNTS = (1, 10, 100, 1000)
 def run(args: argparse.Namespace) -> dict:
     import mujoco
 
-    from interact.commands.bench import calls_per_second
+    from common.timing import calls_per_second
     from sim.config import load_sim_config
     from sim.world import World
 

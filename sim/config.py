@@ -9,8 +9,8 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from interact.configfile import Section, load_toml, resolve_config
-from interact.errors import ConfigError
+from common.configfile import Section, load_toml, resolve_config
+from common.errors import ConfigError
 
 DEFAULT_CONFIG = "paper.toml"
 

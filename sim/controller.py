@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from sim import rotations as quat
+from common import rotations as quat
 from sim.config import SimConfig
 from sim.state import (
     FALLEN,

@@ -23,8 +23,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from interact.errors import UserError
-from sim import rotations as rot
+from common import rotations as rot
+from common.errors import UserError
 from sim.interpolation import PoseSpace
 from sim.keyframes import KeyframeSet
 from sim.state import heading_frame

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.configfile import Section, load_toml, resolve_config
+from common.configfile import Section, load_toml, resolve_config
 from sim.model import ProxyBody
 from sim.world import World
 

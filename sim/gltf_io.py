@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.configfile import load_toml
-from interact.errors import ConfigError
-from sim import rotations as rot
+from common import rotations as rot
+from common.configfile import load_toml
+from common.errors import ConfigError
 from sim.keyframes import (
     Animation,
     Keyframe,

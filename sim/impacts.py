@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from sim.config import CharacterConfig, SimConfig
 
 

@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim import rotations as rot
+from common import rotations as rot
 from sim.keyframes import SAME_POINT, Dimension, Keyframe, KeyframeSet
 
 SAMPLES_PER_SEGMENT = 32

@@ -11,7 +11,7 @@ default). It declares
   dimension it runs ``along``, the fixed values ``at`` of the others (default: each
   dimension's default), its behaviour ``b``, and ``[[animation.key]]`` keyframes at
   coordinates along the line, each with a ``[animation.key.pose]`` table of Euler angles in
-  degrees per joint (Blender's XYZ order, see :func:`sim.rotations.from_euler_xyz`);
+  degrees per joint (Blender's XYZ order, see :func:`common.rotations.from_euler_xyz`);
   ``mirror = "other"`` makes an animation the left-right mirror image of another;
 - ``[[keyframe]]``: single keyframes anywhere in Q (not on a line);
 - ``[[import]] mapping = "FILE"``: glTF animation clips placed on lines (:mod:`sim.gltf_io`);
@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.configfile import CONFIG_DIR, Section, load_toml, resolve_config
-from interact.errors import ConfigError
-from sim import rotations as rot
+from common import rotations as rot
+from common.configfile import CONFIG_DIR, Section, load_toml, resolve_config
+from common.errors import ConfigError
 from sim.skeleton import Skeleton, load_skeleton
 
 DEFAULT_SET = "keyframes/paper.toml"

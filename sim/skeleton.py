@@ -16,9 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.configfile import load_toml, resolve_config
-from interact.errors import ConfigError
-from sim import rotations as rot
+from common import rotations as rot
+from common.configfile import load_toml, resolve_config
+from common.errors import ConfigError
 
 
 @dataclass

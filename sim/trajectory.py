@@ -9,7 +9,7 @@ from typing import TextIO
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 
 COLUMNS = (

@@ -31,14 +31,13 @@ on signs; change ``axes`` (any signed permutation) or add a ``[mount]`` rotation
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import numpy as np
 
+from common import rotations as rot
 from devices import hidio
 from devices.base import Device, DeviceSpec, Option
-from devices.calibration import quat_mul
 from devices.errors import DeviceOptionError
 from devices.samples import Sample
 
@@ -123,9 +122,7 @@ def integrate_quat(q: np.ndarray, omega: np.ndarray, dt: float) -> np.ndarray:
     angle = float(np.linalg.norm(omega)) * dt
     if angle == 0.0:
         return q
-    axis = omega / np.linalg.norm(omega)
-    dq = np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
-    out = quat_mul(dq, q)
+    out = rot.mul(rot.from_axis_angle(omega / np.linalg.norm(omega), angle), q)
     return out / np.linalg.norm(out)
 
 

@@ -10,9 +10,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import time
-from collections.abc import Callable
-from typing import Any
 
 # target name -> (module, help, extra options as (flag, add_argument kwargs)).
 TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
@@ -60,17 +57,3 @@ def _run(args: argparse.Namespace) -> int:
     result = module.run(args)
     print(json.dumps(result) if args.json else module.format_table(result))
     return 0
-
-
-def calls_per_second(fn: Callable[[], Any], seconds: float, warmup: int = 20) -> float:
-    """How often ``fn`` runs per second, timed over about ``seconds`` after a warm-up."""
-    for _ in range(warmup):
-        fn()
-    n, start = 0, time.perf_counter()
-    while True:
-        for _ in range(10):
-            fn()
-        n += 10
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return n / elapsed

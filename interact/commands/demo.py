@@ -59,7 +59,7 @@ def use_window(args: argparse.Namespace) -> bool:
 
 def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
-        from interact.errors import UserError
+        from common.errors import UserError
 
         raise UserError(f"--duration {args.duration:g}: must be > 0")
     return _windowed(args) if use_window(args) else _headless(args)
@@ -115,7 +115,7 @@ def _render(args: argparse.Namespace, states, forces, points) -> None:
 
     import numpy as np
 
-    from interact.errors import UserError
+    from common.errors import UserError
     from render.camera import Camera
     from render.offscreen import parse_size
     from render.snapshot import KeyframePoser

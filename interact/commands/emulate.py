@@ -38,9 +38,9 @@ def _value(text: str) -> object:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from common.errors import UserError
     from devices.emulators import emulator_class
     from devices.emulators.base import Faults, UdpEmulator
-    from interact.errors import UserError
 
     cls = emulator_class(args.driver)
     try:

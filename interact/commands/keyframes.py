@@ -6,7 +6,7 @@ import argparse
 import json
 import math
 
-from interact.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from interact.errors import UserError
+    from common.errors import UserError
     from interact.plot import plot, series_from_recording, series_from_trajectory
 
     path = Path(args.file)

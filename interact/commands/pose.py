@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from interact.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

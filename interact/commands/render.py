@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from interact.errors import UserError
+from common.errors import UserError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,10 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from interact.trajectories import load_trajectory
     from render.camera import parse_camera
     from render.offscreen import parse_size
     from render.snapshot import KeyframePoser
-    from render.trajectory import contact_sheet, load_trajectory, render_trajectory
+    from render.trajectory import contact_sheet, render_trajectory
 
     size = parse_size(args.size)
     if not 1.0 <= args.fps <= 240.0:

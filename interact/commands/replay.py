@@ -56,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _route(args: argparse.Namespace):
-    from interact.errors import UserError
+    from common.errors import UserError
     from interact.replay import parse_pairs
     from interact.router import Route
 
@@ -83,7 +83,7 @@ def _is_mcap(path: Path) -> bool:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from interact.errors import UserError
+    from common.errors import UserError
     from interact.frontend import display_available, run_windowed
     from interact.replay import CsvOptions, parse_pairs, plan_from_csv, plan_from_mcap
     from interact.session import (

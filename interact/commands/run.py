@@ -83,7 +83,7 @@ def finish(result, quiet: bool) -> int:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from interact.errors import UserError
+    from common.errors import UserError
     from interact.frontend import display_available, run_video, run_windowed
     from interact.session import (
         SessionOptions,

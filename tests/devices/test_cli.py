@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from common.configfile import CONFIG_DIR
 from interact.cli import main
-from interact.configfile import CONFIG_DIR
 
 INTERACT = [sys.executable, "-m", "interact"]
 

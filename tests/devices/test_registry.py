@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 import devices
-from devices.calibration import Calibration, rotation_from_euler_deg
+from common import rotations as rot
+from common.errors import UserError
+from devices.calibration import Calibration
 from devices.registry import parse_url
-from interact.errors import UserError
 
 
 def test_parse_url():
@@ -147,7 +148,7 @@ def test_tare_at_start_and_on_command():
 
 
 def test_calibration_pose_mount():
-    cal = Calibration(rotation=rotation_from_euler_deg([90, 0, 0]), translation=[1, 2, 3],
+    cal = Calibration(rotation=rot.to_matrix(rot.from_euler_xyz([90, 0, 0])), translation=[1, 2, 3],
                       target="world")
     p = cal.mount_position(np.array([[0.0, 1.0, 0.0]]))
     assert np.allclose(p, [[1, 2, 4]])  # y rotated onto z, then translated
@@ -157,7 +158,7 @@ def test_calibration_pose_mount():
 
 
 def test_every_shipped_device_file_loads():
-    from interact.configfile import CONFIG_DIR
+    from common.configfile import CONFIG_DIR
 
     files = sorted((CONFIG_DIR / "devices").glob("*.toml"))
     assert len(files) >= 8

@@ -1,5 +1,5 @@
 """The session in its own process: shared-memory snapshots, commands, and mouse pokes from
-the window's process reaching the character (render.mouse feeds over a queue)."""
+the window's process reaching the character (mouse:// feeds over a queue)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,10 @@ import time
 
 import numpy as np
 
+from devices.drivers.mouse import Poke
 from interact.recorder import read_recording
 from interact.session import DeviceEntry, SessionOptions, SessionProcess
 from interact.snapshot import SnapshotBuffer
-from render.mouse import Poke
 from sim.state import CharacterState
 
 

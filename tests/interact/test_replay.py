@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from interact.errors import UserError
+from common.errors import UserError
 from interact.recorder import read_recording
 from interact.replay import CsvOptions, plan_from_csv
 from sim.impacts import surface_point

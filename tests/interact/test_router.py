@@ -8,8 +8,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from common.errors import ConfigError
 from devices.samples import ForceSample
-from interact.errors import ConfigError
 from interact.router import Route, Router, split_fragment
 from interact.session import DeviceEntry, Session, SessionOptions
 from sim.impacts import Impact, surface_point

@@ -95,8 +95,8 @@ def test_hud_text_is_drawn_on_a_panel(off):
 
 
 def test_extra_rigid_bodies_are_drawn_where_the_world_puts_them(off):
+    from common.rotations import from_axis_angle
     from sim.config import ObjectConfig
-    from sim.rotations import from_axis_angle
 
     objs = [ObjectConfig("crate", "box", (0.2, 0.2, 0.2), 5.0, (1.0, 0.2, 0.0), 0.8),
             ObjectConfig("ball", "sphere", (0.15,), 1.0, (-1.0, 0.15, 0.0), 0.8)]

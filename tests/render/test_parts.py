@@ -8,15 +8,15 @@ import math
 import numpy as np
 import pytest
 
+from common import rotations as rot
+from common.errors import UserError
 from interact.cli import main
-from interact.errors import UserError
 from render import meshes
 from render import scene as S
 from render.camera import Camera, parse_camera
 from render.character import CharacterModel
 from render.font import build_atlas
 from render.picking import pick, ray_capsules
-from sim import rotations as rot
 from sim.skeleton import forward_kinematics, load_skeleton
 
 

@@ -8,12 +8,13 @@ import math
 import numpy as np
 import pytest
 
+from common import rotations as rot
 from interact.cli import main
+from interact.trajectories import load_trajectory
 from render.camera import Camera
 from render.offscreen import probe_video
 from render.snapshot import KeyframePoser, SceneBuilder
-from render.trajectory import contact_sheet, key_times, load_trajectory, render_trajectory
-from sim import rotations as rot
+from render.trajectory import contact_sheet, key_times, render_trajectory
 
 from .test_headless import H, W, silhouette
 
@@ -197,20 +198,3 @@ def test_trajectory_from_world_states_matches_the_csv(tmp_path):
     for name in ("r", "quat", "rdot", "theta", "force", "point"):
         assert np.allclose(getattr(mem, name), getattr(disk, name), rtol=1e-5, atol=1e-5), name
     assert np.linalg.norm(mem.force[:, 1], axis=1).max() > 0 and not mem.force[:, 0].any()
-
-
-def test_render_a_session_recording(tmp_path, capsys):
-    rec = tmp_path / "s.mcap"
-    assert main(["run", "--sim-clock", "--headless", "--duration", "1.2", "--quiet",
-                 "--device", "mock://impacts?t=0.3&magnitude=strong", "--record", str(rec)]) == 0
-    traj = load_trajectory(rec)
-    acting = np.linalg.norm(traj.force[:, 0], axis=1) > 0
-    assert acting.any() and not acting[0] and not acting[-1]
-    start = traj.t[acting][0]
-    assert 0.28 <= start <= 0.33  # the impact the mock was told to give
-    assert traj.r[-1, 0, 2] < traj.r[0, 0, 2] - 0.05  # pushed back (-z) by the chest push
-    capsys.readouterr()
-    assert main(["render", str(rec), "--out", str(tmp_path / "s.mp4"), "--size", "96x64",
-                 "--fps", "10"]) == 0
-    n = math.floor(traj.duration * 10 + 1e-9) + 1
-    assert f"wrote {n} frames" in capsys.readouterr().out

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import devices
+from devices.drivers.mouse import PokeFeed, attach_feed
 from render.camera import Camera
-from render.mouse import DEFAULT_STIFFNESS, PokeFeed, Poker, attach_feed
+from render.mouse import DEFAULT_STIFFNESS, Poker
 from render.snapshot import Snapshot
 from render.window import Window
 
@@ -78,7 +79,7 @@ def test_scripted_mouse_drag_becomes_force_at_the_picked_body_point(display):
     dev = devices.open("mouse://test-drag")
     assert dev.info.driver == "mouse" and dev.kind == "force"
     snap = standing(2)
-    with Window(SIZE, camera=cam, poker=Poker(feed)) as win:
+    with Window(SIZE, camera=cam, poker=Poker(feed.send)) as win:
         win.draw(snap)
         fw, fh = win.renderer.size
         # press on the chest of character 0, where it is drawn
@@ -118,7 +119,7 @@ def test_scripted_mouse_drag_becomes_force_at_the_picked_body_point(display):
 
 def test_press_off_the_body_does_not_poke(display):
     feed = PokeFeed()
-    with Window(SIZE, camera=Camera(follow=False), poker=Poker(feed)) as win:
+    with Window(SIZE, camera=Camera(follow=False), poker=Poker(feed.send)) as win:
         win.draw(standing())
         win._on_cursor(win.handle, 5, 5)
         win._on_button(win.handle, glfw.MOUSE_BUTTON_LEFT, glfw.PRESS, 0)

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from interact.errors import ConfigError
+from common.errors import ConfigError
 from sim.config import load_sim_config
 from sim.coupling import (
     CouplingConfig,
@@ -218,7 +218,7 @@ def test_coupling_config_files(tmp_path):
     p.write_text("[coupling]\nscale = -1.0\n")
     with pytest.raises(ConfigError, match="scale"):
         load_coupling_config(p)
-    from interact.configfile import parse_toml_text
+    from common.configfile import parse_toml_text
 
     sec = parse_toml_text("scale = 2.0\noffset = [1, 2, 3]\n", "inline")
     assert coupling_config(sec) == CouplingConfig(scale=2.0, offset=(1.0, 2.0, 3.0))

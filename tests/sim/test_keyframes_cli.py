@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
+from common import rotations as rot
 from interact.cli import main
-from sim import rotations as rot
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
 

@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from sim import rotations as rot
+from common import rotations as rot
 from sim.config import load_sim_config
 from sim.correspondence import Animator, Correspondence, behavior_indices
 from sim.impacts import Impact

@@ -6,9 +6,9 @@ import numpy as np
 import pygltflib
 import pytest
 
+from common import rotations as rot
+from common.errors import ConfigError
 from interact.cli import main
-from interact.errors import ConfigError
-from sim import rotations as rot
 from sim.gltf_io import import_clips
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set

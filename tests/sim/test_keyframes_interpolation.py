@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim import rotations as rot
+from common import rotations as rot
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from common import rotations as rot
+from common.errors import ConfigError
 from interact.cli import main
-from interact.errors import ConfigError
-from sim import rotations as rot
 from sim.keyframes import load_keyframe_set
 
 HEADER = """

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from interact.configfile import parse_toml_text
-from interact.errors import ConfigError
+from common.configfile import parse_toml_text
+from common.errors import ConfigError
 from sim.config import config_from_section
 from sim.impacts import Impact
 from sim.world import World

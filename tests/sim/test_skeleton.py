@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from interact.errors import ConfigError
-from sim import rotations as rot
+from common import rotations as rot
+from common.errors import ConfigError
 from sim.skeleton import forward_kinematics, load_skeleton, rest_quats
 
 

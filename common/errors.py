@@ -1,7 +1,8 @@
 """The one exception type that the CLI turns into a single line instead of a traceback.
 
-Every package (``devices``, ``sim``, ``render``) raises a subclass of :class:`UserError`
-for problems the user can fix: a malformed config, a bad argument, an absent device.
+Every package (``devices``, ``sim``, ``render``, ``interact``) raises a subclass of
+:class:`UserError` for problems the user can fix: a malformed config, a bad argument, an
+absent device.
 """
 
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Iterator
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from interact.errors import ConfigError
+from common.errors import ConfigError
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-CONFIG_DIR = REPO_ROOT / "configs"
+CONFIG_DIR = Path(str(resources.files("configs")))
+"""The shipped default configs: ``configs/`` of the repository, installed as package data."""
 
 
 def resolve_config(path: str | Path | None, default: str) -> Path:

@@ -1,8 +1,9 @@
 """Vectorised unit-quaternion helpers, [w, x, y, z] on the last axis, any leading shape.
 
-Shared by the skeleton (forward kinematics) and the keyframe interpolation, so that every
-rotation in the animation code goes through one set of conventions: Hamilton product,
-``q`` rotates vectors as ``q v q*``, rotation vectors (``log``/``exp``) are axis * angle.
+Shared by the skeleton (forward kinematics), the keyframe interpolation, the controller, the
+renderer and the devices' mounts, so that every rotation goes through one set of conventions:
+Hamilton product, ``q`` rotates vectors as ``q v q*``, rotation vectors (``log``/``exp``) are
+axis * angle.
 """
 
 from __future__ import annotations
@@ -49,6 +50,26 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
         axis=-1,
     )
     return m.reshape(q.shape[:-1] + (3, 3))
+
+
+def from_matrix(m: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w >= 0) of one rotation matrix (3, 3), by Shepperd's method."""
+    m = np.asarray(m, dtype=float)
+    t = np.trace(m)
+    if t > 0:
+        s = 2.0 * np.sqrt(t + 1.0)
+        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                      (m[1, 0] - m[0, 1]) / s])
+    else:
+        i = int(np.argmax(np.diag(m)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
+        q = np.zeros(4)
+        q[0] = (m[k, j] - m[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (m[j, i] + m[i, j]) / s
+        q[1 + k] = (m[k, i] + m[i, k]) / s
+    return q if q[0] >= 0 else -q
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:

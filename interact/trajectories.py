@@ -1,0 +1,59 @@
+"""Trajectories for ``render``, ``plot`` and ``pose``: from a trajectory CSV or a recording.
+
+A CSV (``interact simulate`` / ``replay --out``) is read by :mod:`sim.trajectory`; a session
+recording (MCAP) by :mod:`interact.recorder`. Both become a
+:class:`render.trajectory.Trajectory`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from common.errors import UserError
+from interact.recorder import read_recording
+from render.trajectory import Trajectory
+from sim.trajectory import read_trajectory
+
+
+def load_trajectory(path: str | Path) -> Trajectory:
+    """A trajectory CSV of ``interact simulate`` / ``interact replay``, or a session
+    recording (``.mcap``)."""
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"{p}: no such file")
+    if p.suffix.lower() == ".mcap":
+        return trajectory_from_recording(p)
+    return Trajectory.from_columns(read_trajectory(p), str(p))
+
+
+def trajectory_from_recording(path: str | Path) -> Trajectory:
+    """From a session recording (MCAP, interact/recorder.py): the ``/characters/state``
+    samples, with each one's force from ``/forces/applied`` of the same tick."""
+    rec = read_recording(path, topics={"/characters/state", "/forces/applied"})
+    states = rec.topic("/characters/state")
+    if not states:
+        raise UserError(f"{path}: the recording has no /characters/state messages")
+    n = len(states[0]["characters"])
+    if any(len(m["characters"]) != n for m in states):
+        raise UserError(f"{path}: the number of characters changes during the recording")
+    applied = {m["tick"]: m["characters"] for m in rec.topic("/forces/applied")}
+    tn = len(states)
+    force, point = np.zeros((tn, n, 3)), np.zeros((tn, n, 3))
+    for k, m in enumerate(states):
+        for c in applied.get(m["tick"], []):
+            force[k, c["id"]], point[k, c["id"]] = c["force"], c["point"]
+
+    def field(name: str) -> np.ndarray:
+        return np.array([[c[name] for c in m["characters"]] for m in states], float)
+
+    def names(name: str) -> np.ndarray:
+        return np.array([[c[name] for c in m["characters"]] for m in states], dtype=object)
+
+    t = np.array([m.get("sim_time", m["t"]) for m in states], float)
+    quat = field("quat")
+    quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+    ids = np.array([c["id"] for c in states[0]["characters"]])
+    return Trajectory(t, ids, field("r"), quat, field("rdot"), field("theta"), force, point,
+                      names("state"), names("behavior"), str(path))
