@@ -12,7 +12,6 @@ has a mounting transform (then in the mount's target frame, see devices.calibrat
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -20,20 +19,6 @@ import numpy as np
 
 ZERO3 = np.zeros(3)
 IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return [_jsonable(v) for v in value.tolist()]
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)  # JSON has no NaN/inf; keep it readable
-    return value
 
 
 @dataclass(slots=True, kw_only=True)
@@ -58,22 +43,6 @@ class Sample:
         for k in self.VECTORS:
             setattr(self, k, np.zeros_like(getattr(self, k)))
 
-    def to_json(self, t0_ns: int = 0) -> dict[str, Any]:
-        """A JSON-ready dict: ``t`` in seconds since ``t0_ns``, then the fields."""
-        out: dict[str, Any] = {"t": (self.t_arrival_ns - t0_ns) * 1e-9, "valid": self.valid,
-                               "kind": self.kind}
-        if self.t_device is not None:
-            out["t_device"] = self.t_device
-        for k in self.VECTORS:
-            out[k] = _jsonable(getattr(self, k))
-        self._json_more(out)
-        if self.extras:
-            out["extras"] = _jsonable(self.extras)
-        return out
-
-    def _json_more(self, out: dict[str, Any]) -> None:
-        """Hook for non-vector fields of subclasses."""
-
 
 @dataclass(slots=True, kw_only=True)
 class ForceSample(Sample):
@@ -96,9 +65,6 @@ class PoseSample(Sample):
     position: np.ndarray = field(default_factory=lambda: ZERO3.copy())
     orientation: np.ndarray = field(default_factory=lambda: IDENTITY_QUAT.copy())
     buttons: int = 0  # bitmask, bit i = button i pressed
-
-    def _json_more(self, out: dict[str, Any]) -> None:
-        out["buttons"] = self.buttons
 
     def invalidate(self, reason: str) -> None:
         Sample.invalidate(self, reason)

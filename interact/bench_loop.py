@@ -109,11 +109,13 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
                 renderer.close()
     if result is None:
         raise RuntimeError(f"the session did not finish: {proc.error}")
+    from interact.channels import events, samples
+
     rec = read_recording(record)
-    started = next(e for e in rec.topic("/session/events") if e["kind"] == "started")
+    started = next(e for e in rec.topic(events.CHANNEL.topic) if e["kind"] == "started")
     t0 = int(started["t0_perf_ns"])
     lat = []
-    for s in rec.topic("/devices/0/samples"):
+    for s in rec.topic(samples.CHANNEL.topic_of(0)):
         fx, fy = s["force"][0], s["force"][1]
         if s["valid"] and fx >= PROBE_BASE:
             probe = round(fx - PROBE_BASE) + 1000 * round(fy)

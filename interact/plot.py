@@ -35,27 +35,22 @@ class Series:
 
 
 def series_from_recording(path: str | Path) -> Series:
+    from interact.channels import applied, events, state
     from interact.recorder import read_recording
 
-    rec = read_recording(path, topics={"/characters/state", "/forces/applied",
-                                       "/session/events"})
-    states = rec.topic("/characters/state")
+    rec = read_recording(path, topics={state.CHANNEL.topic, applied.CHANNEL.topic,
+                                       events.CHANNEL.topic})
+    states = rec.topic(state.CHANNEL.topic)
     if not states:
-        raise UserError(f"{path}: no /characters/state messages to plot")
+        raise UserError(f"{path}: no {state.CHANNEL.topic} messages to plot")
     t = np.array([m["sim_time"] for m in states])
     n = len(states[0]["characters"])
-    theta = np.array([[c["theta"] for c in m["characters"]] for m in states])
-    state = np.array([[c["state"] for c in m["characters"]] for m in states])
-    behavior = np.array([[c["behavior"] for c in m["characters"]] for m in states])
+    theta = state.column(states, "theta")
+    states_of, behavior = state.column(states, "state"), state.column(states, "behavior")
     # forces: per tick while acting; sample-and-hold onto the state times
-    applied = rec.topic("/forces/applied")
     dt = float(rec.session.get("dt", "0.001"))
-    ft = np.array([(m["tick"] + 1) * dt for m in applied])
-    fv = np.zeros((len(applied), n, 3))
-    for k, m in enumerate(applied):
-        for c in m["characters"]:
-            if c["id"] < n:
-                fv[k, c["id"]] = c["force"]
+    ticks, fv, _ = applied.character_forces(rec.topic(applied.CHANNEL.topic), n)
+    ft = (ticks + 1) * dt
     force = np.zeros((len(t), n, 3))
     if len(ft):
         idx = np.searchsorted(ft, t + 1e-9, side="right") - 1
@@ -63,7 +58,7 @@ def series_from_recording(path: str | Path) -> Series:
         force[ok] = fv[idx[ok]]
     gaps = []
     down: dict[int, float] = {}
-    for e in rec.topic("/session/events"):
+    for e in rec.topic(events.CHANNEL.topic):
         if e["kind"] in ("disconnected", "error") and e.get("device") is not None:
             down.setdefault(e["device"], e["tick"] * dt)
         elif e["kind"] == "reconnected" and e.get("device") in down:
@@ -73,7 +68,7 @@ def series_from_recording(path: str | Path) -> Series:
     title = f"{Path(path).name}: {rec.session.get('source', '')}"
     if rec.truncated:
         title += " (cut short)"
-    return Series(t, force, theta, state, behavior, gaps, title)
+    return Series(t, force, theta, states_of, behavior, gaps, title)
 
 
 def series_from_trajectory(path: str | Path) -> Series:

@@ -1,19 +1,7 @@
 """Session recordings in MCAP: what the devices sent, what acted on the characters, and how
-they moved, with a JSON schema per channel (Foxglove and PlotJuggler read them as they are).
-
-Channels (message encoding ``json``, schema encoding ``jsonschema``):
-
-``/devices/<i>/samples``  every decoded sample of device i (see ``SAMPLE_SCHEMA``): both
-                          timestamps (``t_arrival_ns`` on the loop's clock, ``t_device``),
-                          the tick that consumed it, validity, vectors, extras
-``/forces/applied``       per tick while anything acts: each route's world force and point,
-                          and each character's total (force, point, residual couple)
-``/forces/feedback``      force commands sent to handles
-``/characters/state``     R = (r, θ, ṙ, θ̇), orientation, controller state and behaviour of
-                          every character, at ``state_rate_hz``
-``/session/events``       started, connected, disconnected, reconnected, error, overrun,
-                          command (pause, resume, reset), stopped
-``/session/loop``         once a second: loop rate, period and lateness, device counters
+they moved, on the channels of :mod:`interact.channels` (each with its schema, so Foxglove
+and PlotJuggler read them as they are). This module is the file: writing it from the loop,
+and reading it back.
 
 Times: each message's log time is the Unix time of the tick it belongs to; a sample's
 publish time is the Unix time it arrived. Inside the JSON, ``t`` is seconds since the
@@ -30,7 +18,6 @@ complete chunk. A write error (full disk) stops recording and is reported by ``e
 
 from __future__ import annotations
 
-import json
 import struct
 import time
 from collections.abc import Iterator
@@ -44,71 +31,10 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from common.errors import UserError
+from interact.channels import CHANNELS, SCHEMA_ENCODING, decode
 
 FORMAT = "interact-session/1"
 PROFILE = "interact"
-
-_VEC3 = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
-_VEC4 = {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4}
-_T = {"type": "number", "description": "seconds since the session started"}
-_TICK = {"type": "integer", "description": "loop tick"}
-
-
-def _schema(title: str, props: dict[str, Any], required: list[str]) -> dict[str, Any]:
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
-            "type": "object", "properties": props, "required": required}
-
-
-SAMPLE_SCHEMA = _schema("interact.DeviceSample", {
-    "t": {"type": "number", "description": "arrival, seconds since the session started"},
-    "t_arrival_ns": {"type": "integer", "description": "arrival on the loop clock, ns since "
-                                                       "the session started"},
-    "t_device": {"type": ["number", "null"], "description": "the device's own timestamp (s)"},
-    "tick": _TICK, "t_loop": {"type": "number", "description": "time of the consuming tick"},
-    "seq": {"type": "integer"}, "valid": {"type": "boolean"},
-    "kind": {"type": "string", "enum": ["force", "pose", "handle"]},
-    "force": _VEC3, "torque": _VEC3, "position": _VEC3, "orientation": _VEC4,
-    "velocity": _VEC3, "angular_velocity": _VEC3, "force_command": _VEC3,
-    "buttons": {"type": "integer"},
-    "extras": {"type": "object", "description": "driver extras: status, invalid reason, raw "
-                                                "values, routing hints (character, point_body)"},
-}, ["t", "t_arrival_ns", "tick", "valid", "kind"])
-
-APPLIED_SCHEMA = _schema("interact.AppliedForces", {
-    "t": _T, "tick": _TICK,
-    "routes": {"type": "array", "items": {"type": "object", "properties": {
-        "device": {"type": "integer"}, "character": {"type": "integer"},
-        "force": _VEC3, "point": _VEC3}}},
-    "characters": {"type": "array", "items": {"type": "object", "properties": {
-        "id": {"type": "integer"}, "force": _VEC3, "point": _VEC3, "torque": _VEC3}}},
-}, ["t", "tick", "routes", "characters"])
-
-FEEDBACK_SCHEMA = _schema("interact.FeedbackForce", {
-    "t": _T, "tick": _TICK, "device": {"type": "integer"},
-    "force": {**_VEC3, "description": "N, in the device's mount target frame"},
-}, ["t", "tick", "device", "force"])
-
-STATE_SCHEMA = _schema("interact.CharacterStates", {
-    "t": _T, "tick": _TICK, "sim_time": {"type": "number"},
-    "characters": {"type": "array", "items": {"type": "object", "properties": {
-        "id": {"type": "integer"}, "r": _VEC3, "rdot": _VEC3, "theta": _VEC3,
-        "theta_dot": _VEC3, "quat": _VEC4, "state": {"type": "string"},
-        "behavior": {"type": "string"}}}},
-}, ["t", "tick", "characters"])
-
-EVENT_SCHEMA = _schema("interact.SessionEvent", {
-    "t": _T, "tick": _TICK, "kind": {"type": "string"},
-    "device": {"type": ["integer", "null"]}, "message": {"type": "string"},
-}, ["t", "tick", "kind"])
-
-LOOP_SCHEMA = _schema("interact.LoopStatus", {
-    "t": _T, "tick": _TICK, "rate_hz": {"type": "number"},
-    "period_us": {"type": "object"}, "lateness_us": {"type": "object"},
-    "overruns": {"type": "integer"}, "dropped": {"type": "integer"},
-    "devices": {"type": "array"},
-}, ["t", "tick"])
-
-_dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
 
 @dataclass
@@ -122,7 +48,7 @@ class Recorder:
     error: str | None = None
     _writer: Writer | None = field(default=None, repr=False)
     _f: Any = field(default=None, repr=False)
-    _ch: dict[str, int] = field(default_factory=dict, repr=False)
+    _ch: dict[str, tuple[int, Any]] = field(default_factory=dict, repr=False)  # id, encoder
     _last_flush: float = 0.0
     messages: int = 0
 
@@ -154,17 +80,12 @@ class Recorder:
         w.start(profile=PROFILE, library="interact")
         w.add_metadata("interact.session", metadata)
 
-        def channel(topic: str, schema: dict[str, Any], meta: dict[str, str] | None = None):
-            sid = w.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
-            self._ch[topic] = w.register_channel(topic, "json", sid, meta or {})
-
-        for i, name in enumerate(self.device_names):
-            channel(f"/devices/{i}/samples", SAMPLE_SCHEMA, {"device": name})
-        channel("/forces/applied", APPLIED_SCHEMA)
-        channel("/forces/feedback", FEEDBACK_SCHEMA)
-        channel("/characters/state", STATE_SCHEMA)
-        channel("/session/events", EVENT_SCHEMA)
-        channel("/session/loop", LOOP_SCHEMA)
+        for c in CHANNELS:
+            sid = w.register_schema(c.title, SCHEMA_ENCODING, c.schema_data())
+            for i, name in (enumerate(self.device_names) if c.per_device else [(None, None)]):
+                topic = c.topic_of(i)
+                meta = {"device": name} if name is not None else {}
+                self._ch[topic] = (w.register_channel(topic, c.encoding, sid, meta), c.encode)
         w.flush()
         self._last_flush = time.perf_counter()
 
@@ -182,11 +103,11 @@ class Recorder:
         """One message; ``t_ns`` (and ``publish_ns``) in ns since the session started."""
         if self.error is not None or self._writer is None:
             return
-        data = _dumps(obj).encode()
+        cid, encode = self._ch[topic]
         log = self.t0_unix_ns + t_ns
         pub = log if publish_ns is None else self.t0_unix_ns + publish_ns
         self.messages += 1
-        self._guard(self._writer.add_message, self._ch[topic], log, data, pub)
+        self._guard(self._writer.add_message, cid, log, encode(obj), pub)
 
     def maybe_flush(self) -> None:
         """Close the chunk and flush the file when ``flush_ms`` has passed."""
@@ -274,7 +195,7 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
             if ch is None or (topics is not None and ch.topic not in topics):
                 continue
             try:
-                obj = json.loads(rec.data)
+                obj = decode(ch.message_encoding, rec.data)
             except ValueError:
                 continue
             msgs[ch.topic].append((rec.log_time, rec.publish_time, obj))

@@ -22,7 +22,6 @@ samples from it, deterministically), either as fast as possible (``speed=None``)
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import platform
 import queue as queue_mod
@@ -43,17 +42,19 @@ from devices.base import Device, DeviceInfo
 from devices.errors import DeviceError
 from devices.mock import ImpactMock
 from devices.samples import Sample
-from interact import __version__
+from interact import __version__, channels
 from interact.haptics import HapticLink
 from interact.loop import DEFAULT_MAX_CATCHUP, DEFAULT_SPIN_US, LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Route, Router, split_fragment
 from sim.config import DEFAULT_CONFIG, SimConfig, config_from_section
 from sim.coupling import CouplingConfig, coupling_config, load_coupling_config, proxies
-from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
+from sim.state import CharacterState
 from sim.world import World
 
 SESSION_TABLES = ("session", "device", "coupling")
+APPLIED, FEEDBACK, STATE, EVENTS, LOOP = (c.CHANNEL.topic for c in (
+    channels.applied, channels.feedback, channels.state, channels.events, channels.loop))
 COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not a route
 
 
@@ -226,62 +227,6 @@ def with_rate(cfg: SimConfig, rate_hz: float | None) -> SimConfig:
     if not 1e-5 <= dt <= 0.02:
         raise UserError(f"rate {rate_hz:g} Hz: the step 1/rate must be 1e-05 to 0.02 s")
     return replace(cfg, world=replace(cfg.world, dt=dt))
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    return v
-
-
-def sample_json(s: Sample, tick: int, t_loop: float, t0_ns: int = 0) -> dict[str, Any]:
-    """A sample as recorded: arrival relative to the session start ``t0_ns``."""
-    rel = s.t_arrival_ns - t0_ns
-    d: dict[str, Any] = {"t": rel * 1e-9, "t_arrival_ns": rel,
-                         "t_device": s.t_device, "tick": tick, "t_loop": t_loop,
-                         "seq": s.seq, "valid": s.valid, "kind": s.kind}
-    for k in s.VECTORS:
-        v = getattr(s, k).tolist()  # finite: invalid samples carry zeros
-        d[k] = v
-    if hasattr(s, "buttons"):
-        d["buttons"] = s.buttons
-    if s.extras:
-        ex = s.extras
-        flat = all(type(v) in _PLAIN for v in ex.values()) and all(
-            math.isfinite(v) for v in ex.values() if type(v) is float)
-        d["extras"] = ex if flat else _jsonable(ex)
-    return d
-
-
-_PLAIN = (int, float, str, bool, type(None))
-
-
-def state_json(s: CharacterState, tick: int, t: float) -> dict[str, Any]:
-    r, v, th, thd, q = (a.tolist() for a in (s.r, s.rdot, s.theta, s.theta_dot, s.quat))
-    st, b = s.state.tolist(), s.behavior.tolist()
-    return {"t": t, "tick": tick, "sim_time": s.time, "characters": [
-        {"id": i, "r": r[i], "rdot": v[i], "theta": th[i], "theta_dot": thd[i], "quat": q[i],
-         "state": STATE_NAMES[st[i]], "behavior": BEHAVIOR_NAMES[b[i]]} for i in range(s.n)]}
-
-
-def applied_json(a: Applied, tick: int, t: float) -> dict[str, Any]:
-    act = np.flatnonzero(a.route_active).tolist()
-    rf, rp = a.route_force.tolist(), a.route_point.tolist()
-    chars = np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist()
-    f, p, tq = a.force.tolist(), a.point.tolist(), a.torque.tolist()
-    return {"t": t, "tick": tick,
-            "routes": [{"device": i, "character": int(a.route_character[i]), "force": rf[i],
-                        "point": rp[i]} for i in act],
-            "characters": [{"id": c, "force": f[c], "point": p[c], "torque": tq[c]}
-                           for c in chars]}
 
 
 def versions() -> dict[str, str]:
@@ -633,9 +578,9 @@ class Session:
         if applied is not None:
             self.applied = applied
             if rec is not None:
-                rec.write("/forces/applied", t_loop_ns, applied_json(applied, tick, t_loop))
+                rec.write(APPLIED, t_loop_ns, channels.applied.message(applied, tick, t_loop))
         if self.steps % state_every == 0 and rec is not None:
-            rec.write("/characters/state", t_loop_ns, state_json(world.state(), tick, t_loop))
+            rec.write(STATE, t_loop_ns, channels.state.message(world.state(), tick, t_loop))
         if self.steps % self.trajectory_every == 0:
             self._sample_state()
 
@@ -651,10 +596,9 @@ class Session:
             return
         proxy, _ = self.haptics.coupling.proxy_state()
         for h in np.flatnonzero(write).tolist():
-            rec.write("/forces/feedback", t_loop_ns, {
-                "t": t_loop, "tick": tick, "device": self.coupled[h],
-                "force": forces[h].tolist(), "proxy": proxy[h].tolist(),
-                "coupled": bool(active[h])})
+            rec.write(FEEDBACK, t_loop_ns, channels.feedback.message(
+                tick, t_loop, self.coupled[h], forces[h].tolist(), proxy[h].tolist(),
+                bool(active[h])))
 
     def _sample_state(self) -> None:
         if self.trajectory is None and self.on_sample is None:
@@ -680,10 +624,11 @@ class Session:
             if newest_valid is not None and newest_valid not in keep:
                 keep = [newest_valid] + batch[-(cap - 1):]
             self.not_recorded[i] += len(batch) - len(keep)
-        topic = f"/devices/{i}/samples"
+        topic = channels.samples.CHANNEL.topic_of(i)
         t0 = self.t0_ns
+        message = channels.samples.message
         for s in keep:
-            rec.write(topic, t_loop_ns, sample_json(s, tick, t_loop, t0), s.t_arrival_ns - t0)
+            rec.write(topic, t_loop_ns, message(s, tick, t_loop, t0), s.t_arrival_ns - t0)
 
     def _device_event(self, i: int, kind: str, message: str, t_loop_ns: int,
                       t_ns: int | None = None) -> None:
@@ -712,9 +657,8 @@ class Session:
             return
         t_ns = (time.perf_counter_ns() - self.t0_ns) if self.opts.clock == "wall" \
             else self.tick * self.dt_ns
-        obj = {"t": t_ns * 1e-9, "tick": self.tick, "kind": kind, "device": device,
-               "message": message, **extra}
-        self.recorder.write("/session/events", t_ns, obj)
+        self.recorder.write(EVENTS, t_ns, channels.events.message(
+            t_ns * 1e-9, self.tick, kind, device, message, **extra))
 
     def _drain_commands(self, t_loop_ns: int) -> None:
         while True:
@@ -802,13 +746,10 @@ class Session:
         prev = self.stats._rate_mark
         self.stats.update_rate(now_ns)
         elapsed = (now_ns - prev[1]) / 1e9 if prev else 1.0
-        summary = self.stats.summary()
-        summary["devices"] = self._device_status(elapsed)
-        summary["t"] = t_loop_ns * 1e-9
-        summary["tick"] = self.tick
-        summary["sim_time"] = self.world.time
+        summary = channels.loop.message(self.stats.summary(), self._device_status(elapsed),
+                                        t_loop_ns * 1e-9, self.tick, self.world.time)
         if self.recorder is not None:
-            self.recorder.write("/session/loop", t_loop_ns, summary)
+            self.recorder.write(LOOP, t_loop_ns, summary)
         if self.on_status is not None:
             self.on_status(summary)
         self._last_status = summary

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
+from interact.channels import applied, state
 from interact.recorder import read_recording
 from render.trajectory import Trajectory
 from sim.trajectory import read_trajectory
@@ -31,29 +32,25 @@ def load_trajectory(path: str | Path) -> Trajectory:
 def trajectory_from_recording(path: str | Path) -> Trajectory:
     """From a session recording (MCAP, interact/recorder.py): the ``/characters/state``
     samples, with each one's force from ``/forces/applied`` of the same tick."""
-    rec = read_recording(path, topics={"/characters/state", "/forces/applied"})
-    states = rec.topic("/characters/state")
+    rec = read_recording(path, topics={state.CHANNEL.topic, applied.CHANNEL.topic})
+    states = rec.topic(state.CHANNEL.topic)
     if not states:
-        raise UserError(f"{path}: the recording has no /characters/state messages")
+        raise UserError(f"{path}: the recording has no {state.CHANNEL.topic} messages")
     n = len(states[0]["characters"])
     if any(len(m["characters"]) != n for m in states):
         raise UserError(f"{path}: the number of characters changes during the recording")
-    applied = {m["tick"]: m["characters"] for m in rec.topic("/forces/applied")}
+    ticks, forces, points = applied.character_forces(rec.topic(applied.CHANNEL.topic), n)
+    row = {int(t): k for k, t in enumerate(ticks.tolist())}
     tn = len(states)
     force, point = np.zeros((tn, n, 3)), np.zeros((tn, n, 3))
     for k, m in enumerate(states):
-        for c in applied.get(m["tick"], []):
-            force[k, c["id"]], point[k, c["id"]] = c["force"], c["point"]
-
-    def field(name: str) -> np.ndarray:
-        return np.array([[c[name] for c in m["characters"]] for m in states], float)
-
-    def names(name: str) -> np.ndarray:
-        return np.array([[c[name] for c in m["characters"]] for m in states], dtype=object)
-
+        if m["tick"] in row:
+            force[k], point[k] = forces[row[m["tick"]]], points[row[m["tick"]]]
     t = np.array([m.get("sim_time", m["t"]) for m in states], float)
-    quat = field("quat")
+    quat = state.column(states, "quat", float)
     quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
     ids = np.array([c["id"] for c in states[0]["characters"]])
-    return Trajectory(t, ids, field("r"), quat, field("rdot"), field("theta"), force, point,
-                      names("state"), names("behavior"), str(path))
+    return Trajectory(t, ids, state.column(states, "r", float), quat,
+                      state.column(states, "rdot", float), state.column(states, "theta", float),
+                      force, point, state.column(states, "state", object),
+                      state.column(states, "behavior", object), str(path))

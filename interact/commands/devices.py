@@ -111,6 +111,7 @@ def _text(sample, t0_ns: int) -> str:
 def _read(args: argparse.Namespace) -> int:
     import devices
     from devices.errors import DeviceError
+    from interact.channels.samples import message
 
     dev = devices.create(args.url)
     dev.open()
@@ -130,7 +131,8 @@ def _read(args: argparse.Namespace) -> int:
             if s is not None:
                 n += 1
                 last = now
-                print(json.dumps(s.to_json(t0)) if args.json else _text(s, t0), flush=True)
+                print(json.dumps(message(s, None, t0_ns=t0)) if args.json else _text(s, t0),
+                      flush=True)
             elif dev.connected and now - last > args.timeout:
                 raise DeviceError(f"{dev.url}: no sample for {args.timeout:g} s "
                                   "(use --timeout to wait longer)")

@@ -57,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _route(args: argparse.Namespace):
     from common.errors import UserError
-    from interact.replay import parse_pairs
+    from interact.forcelog import parse_pairs
     from interact.router import Route
 
     data: dict[str, object] = {"character": args.character, "hold_s": 0.0}
@@ -84,8 +84,9 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from common.errors import UserError
+    from interact.forcelog import CsvOptions, parse_pairs
     from interact.frontend import display_available, run_windowed
-    from interact.replay import CsvOptions, parse_pairs, plan_from_csv, plan_from_mcap
+    from interact.replay import plan_from_csv, plan_from_mcap
     from interact.session import (
         SessionOptions,
         ensure_path_writable,
@@ -147,11 +148,13 @@ class StateCheck:
     def __init__(self, recording) -> None:
         import numpy as np
 
-        self.ref: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        for m in recording.topic("/characters/state"):
-            ch = m["characters"]
-            key = round(m["sim_time"] * 1e6)
-            self.ref[key] = (np.array([c["r"] for c in ch]), np.array([c["theta"] for c in ch]))
+        from interact.channels import state
+
+        msgs = recording.topic(state.CHANNEL.topic)
+        self.ref: dict[int, tuple[np.ndarray, np.ndarray]] = {
+            round(m["sim_time"] * 1e6): (r, th) for m, r, th in
+            zip(msgs, state.column(msgs, "r", float), state.column(msgs, "theta", float),
+                strict=True)}
         self.compared = 0
         self.max_dr = 0.0
         self.max_dtheta = 0.0
@@ -172,8 +175,10 @@ class FeedbackCheck:
     /forces/feedback, tick by tick (the handle samples are replayed; the forces are not)."""
 
     def __init__(self, recording) -> None:
+        from interact.channels import feedback
+
         self.ref = {(m["tick"], m["device"]): m["force"]
-                    for m in recording.topic("/forces/feedback")}
+                    for m in recording.topic(feedback.CHANNEL.topic)}
         self.compared = 0
         self.max_df = 0.0
 

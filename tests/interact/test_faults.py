@@ -15,6 +15,7 @@ import numpy as np
 
 from interact.recorder import read_recording
 from interact.session import DeviceEntry, Session, SessionOptions
+from tests.interact.channel_checks import validate_recording
 
 
 def _start_emulator(link: str, repo) -> subprocess.Popen:
@@ -61,6 +62,7 @@ def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
     dev = result.devices[0]
     assert dev["disconnects"] == 1 and dev["reconnects"] == 1 and dev["applied"] > 1000
     r = read_recording(rec)
+    assert validate_recording(rec)["/session/events"] >= 4  # reconnected has gap_s, t_event
     events = {e["kind"]: e for e in r.topic("/session/events") if e.get("device") == 0}
     gone, back = events["disconnected"], events["reconnected"]
     assert abs(gone["t"] * 1e9 - timeline["killed"]) < 0.3e9

@@ -13,8 +13,10 @@ import time
 
 import pytest
 
+from interact.channels import channel_of
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
+from tests.interact.channel_checks import schemas_in_file, validate_recording
 
 TOPICS = {"/devices/0/samples", "/forces/applied", "/forces/feedback", "/characters/state",
           "/session/events", "/session/loop"}
@@ -53,6 +55,7 @@ def test_sigkill_loses_at_most_about_100_ms(tmp_path, repo):
     assert -5 < lost_ms < 100, lost_ms
     state = r.topic("/characters/state")
     assert len(state) > 100 and len(r.topic("/devices/0/samples")) > 1000
+    assert validate_recording(rec)["/session/loop"] >= 1  # a wall-clock session's channels
     # a cut-short recording still replays, up to its last tick
     plan = plan_from_mcap(rec)
     assert plan.ticks >= state[-1]["tick"] + 1
@@ -75,28 +78,24 @@ def test_sigterm_and_sigint_close_the_recording_cleanly(tmp_path, repo, sig):
 
 
 def test_channels_schemas_and_metadata(tmp_path, cli, repo):
+    """Every message of every channel fits the schema its channel module owns, and the file
+    carries exactly those schemas."""
     rec = tmp_path / "s.mcap"
     r = cli("run", "--headless", "--sim-clock", "--duration", "1.2", "--quiet", "--record",
-            rec, "--device", "mock://impacts?t=0.5&magnitude=strong#h=1.0")
+            rec, "--device", "mock://impacts?t=0.5&magnitude=strong#h=1.0",
+            "--device", "mock://handle")
     assert r.returncode == 0, r.stderr
+    counts = validate_recording(rec)
+    assert set(counts) >= TOPICS - {"/session/loop"}  # once per wall second: maybe none
+    assert counts["/forces/feedback"] == 1200 and counts["/devices/0/samples"] == 1200
+    for topic, schema in schemas_in_file(rec).items():
+        assert schema == channel_of(topic).schema, topic
     from mcap.reader import make_reader
 
     with rec.open("rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        channels = {c.topic: c for c in summary.channels.values()}
-        assert set(channels) == TOPICS
-        for c in channels.values():
-            schema = summary.schemas[c.schema_id]
-            assert c.message_encoding == "json" and schema.encoding == "jsonschema"
-            props = json.loads(schema.data)["properties"]
-            for _, _, msg in reader.iter_messages(topics=[c.topic]):
-                obj = json.loads(msg.data)
-                assert set(json.loads(schema.data)["required"]) <= set(obj)
-                assert set(obj) - {"extras", "gap_s", "t_event", "t0_perf_ns", "scheduling",
-                                   "ticks", "steps", "t", "tick", "sim_time"} <= set(props)
-                break
-        assert channels["/devices/0/samples"].metadata["device"].startswith("mock://impacts")
+        channels = {c.topic: c for c in make_reader(f).get_summary().channels.values()}
+    assert set(channels) == TOPICS | {"/devices/1/samples"}
+    assert channels["/devices/0/samples"].metadata["device"].startswith("mock://impacts")
     meta = read_recording(rec).session
     assert meta["config_toml"] == (repo / "configs" / "paper.toml").read_text()
     assert json.loads(meta["versions"])["mujoco"]

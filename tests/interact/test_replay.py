@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from common.errors import UserError
+from interact.forcelog import CsvOptions
 from interact.recorder import read_recording
-from interact.replay import CsvOptions, plan_from_csv
+from interact.replay import plan_from_csv
 from sim.impacts import surface_point
 from sim.trajectory import read_trajectory
 

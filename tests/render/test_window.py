@@ -10,6 +10,7 @@ import pytest
 
 import devices
 from devices.drivers.mouse import PokeFeed, attach_feed
+from interact.channels.samples import message
 from render.camera import Camera
 from render.mouse import DEFAULT_STIFFNESS, Poker
 from render.snapshot import Snapshot
@@ -112,7 +113,7 @@ def test_scripted_mouse_drag_becomes_force_at_the_picked_body_point(display):
     metres = 40 * 2 * cam.distance * math.tan(cam.fov_y / 2) / fh  # 40 px at the target
     assert np.linalg.norm(f) == pytest.approx(DEFAULT_STIFFNESS * metres, rel=0.15)
     # what a recording of the mouse channel keeps
-    rec = samples[-2].to_json()
+    rec = message(samples[-2], None)
     assert rec["kind"] == "force" and rec["extras"]["point_body"] == pytest.approx(
         list(picked_world - snap.r[0]))
 

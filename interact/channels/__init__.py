@@ -1,0 +1,38 @@
+"""The recording's channels, one module each, as python-can's ``io/`` has one per format.
+
+Each module owns its topic, its JSON schema, the encoder that turns the loop's objects into a
+message and the decoders that turn messages back into what replay, export, plot and the
+tests use:
+
+=========================  ==============  ===================================================
+``/devices/<i>/samples``   ``samples``     every decoded sample of device i
+``/forces/applied``        ``applied``     route and character forces, per tick while acting
+``/forces/feedback``       ``feedback``    force commands to handles
+``/characters/state``      ``state``       R, orientation, controller state, behaviour
+``/session/events``        ``events``      started, connections, overruns, commands, stopped
+``/session/loop``          ``loop``        once a second: loop timing and device counters
+=========================  ==============  ===================================================
+
+Bytes are chosen in :mod:`interact.channels.base` (``Channel.encoding``, ``ENCODINGS``), and
+nowhere else.
+"""
+
+from __future__ import annotations
+
+from interact.channels import applied, events, feedback, loop, samples, state
+from interact.channels.base import SCHEMA_ENCODING, Channel, decode
+
+CHANNELS: tuple[Channel, ...] = (samples.CHANNEL, applied.CHANNEL, feedback.CHANNEL,
+                                 state.CHANNEL, events.CHANNEL, loop.CHANNEL)
+
+
+def channel_of(topic: str) -> Channel:
+    """The channel a topic belongs to (KeyError for a topic of no channel of ours)."""
+    for c in CHANNELS:
+        if c.matches(topic):
+            return c
+    raise KeyError(topic)
+
+
+__all__ = ["CHANNELS", "SCHEMA_ENCODING", "Channel", "applied", "channel_of", "decode",
+           "events", "feedback", "loop", "samples", "state"]

@@ -1,0 +1,75 @@
+"""The channel modules: one schema, encoder and decoder per channel, and a recording made by
+the code before them (tests/interact/data/recorded_before_channels.mcap, written by main at
+a91e98f: two characters, scripted impacts at 250 Hz on character 1, mock://handle pushing
+character 0 through its proxy, pause at tick 500, resume at 560, 1.2 s paced on the
+simulated clock) reads, replays and exports as it did."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from interact.channels import CHANNELS, applied, channel_of, events, samples, state
+from interact.export import export_csv
+from interact.recorder import read_recording
+from interact.replay import plan_from_mcap
+from interact.session import SessionOptions, run_session
+from interact.trajectories import trajectory_from_recording
+from tests.interact.channel_checks import validate_recording
+
+OLD = Path(__file__).parent / "data" / "recorded_before_channels.mcap"
+OLD_COUNTS = {"/devices/0/samples": 300, "/devices/1/samples": 300, "/forces/applied": 101,
+              "/forces/feedback": 1141, "/characters/state": 114, "/session/events": 6,
+              "/session/loop": 1}
+
+
+def test_every_topic_has_one_channel():
+    assert channel_of("/devices/12/samples") is samples.CHANNEL
+    assert channel_of("/characters/state") is state.CHANNEL
+    for bad in ("/devices/x/samples", "/devices//samples", "/forces"):
+        with pytest.raises(KeyError):
+            channel_of(bad)
+    assert len({c.title for c in CHANNELS}) == len(CHANNELS)
+
+
+def test_the_old_recording_validates_and_encodes_to_the_same_bytes():
+    """What the old code wrote is what the channel modules write: every message fits the
+    schema (no extra key, none missing), and decoding then encoding gives its bytes back."""
+    assert validate_recording(OLD) == OLD_COUNTS
+    with OLD.open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            ours = channel_of(channel.topic)
+            assert ours.encode(ours.decode(message.data)) == message.data, channel.topic
+
+
+def test_the_old_recording_replays_identically(tmp_path):
+    plan = plan_from_mcap(OLD)
+    assert plan.ticks == 1200 and plan.commands_at == [(500, "pause"), (560, "resume")]
+    again = tmp_path / "again.mcap"
+    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
+                               devices=plan.devices, clock="sim", speed=None,
+                               max_ticks=plan.ticks, record=str(again),
+                               commands_at=plan.commands_at))
+    a, b = read_recording(OLD), read_recording(again)
+    for topic in ("/characters/state", "/forces/applied", "/forces/feedback",
+                  "/devices/0/samples", "/devices/1/samples"):
+        assert a.topic(topic) == b.topic(topic), topic
+    assert events.commands(b.topic("/session/events")) == plan.commands_at
+    assert validate_recording(again)["/forces/feedback"] == 1141
+
+
+def test_the_old_recording_exports_and_loads_as_a_trajectory(tmp_path):
+    written = {p.name: rows for p, rows in export_csv(read_recording(OLD), tmp_path)}
+    assert written == {"devices_0_samples.csv": 300, "devices_1_samples.csv": 300,
+                       "forces_applied.csv": 101, "forces_feedback.csv": 1141,
+                       "characters_state.csv": 2 * 114, "session_events.csv": 6,
+                       "session_loop.csv": 2}  # one row per character / device
+    traj = trajectory_from_recording(OLD)
+    assert traj.force.shape == (114, 2, 3) and np.abs(traj.force[:, 1]).max() > 500
+    msgs = read_recording(OLD).topic("/characters/state")
+    assert np.array_equal(traj.r, state.column(msgs, "r", float))
+    ticks, force, _ = applied.character_forces(read_recording(OLD).topic("/forces/applied"), 2)
+    assert len(ticks) == 101 and np.all(force[:, 0] == 0)  # the handle acts by its proxy
