@@ -19,6 +19,19 @@ CONFIG_DIR = Path(str(resources.files("configs")))
 """The shipped default configs: ``configs/`` of the repository, installed as package data."""
 
 
+_TRUE, _FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
+def parse_bool(value: Any) -> bool:
+    """A flag as TOML gives it (true/false) or as a URL's text does (1/0, true/false, yes/no,
+    on/off, any case); ValueError for anything else."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, str) and value.lower() in _TRUE + _FALSE:
+        return value.lower() in _TRUE
+    raise ValueError(f"{value!r} is not true or false")
+
+
 def resolve_config(path: str | Path | None, default: str) -> Path:
     """``path`` if given, else ``configs/<default>``; a missing file is a ConfigError."""
     p = Path(path) if path is not None else CONFIG_DIR / default

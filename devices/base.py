@@ -29,6 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from common.configfile import parse_bool
 from devices.calibration import Calibration
 from devices.clock import WALL_CLOCK, Clock
 from devices.errors import DeviceError, DeviceOptionError, Disconnected
@@ -53,13 +54,7 @@ class Option:
         """Check and convert ``value`` (a query string or a TOML value); errors name ``where``."""
         try:
             if self.type is bool:
-                if isinstance(value, str):
-                    low = value.lower()
-                    if low not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
-                        raise ValueError
-                    value = low in ("1", "true", "yes", "on")
-                elif not isinstance(value, bool):
-                    raise ValueError
+                value = parse_bool(value)
             elif self.type is int:
                 if isinstance(value, bool) or (not isinstance(value, int | str)):
                     raise ValueError

@@ -23,12 +23,13 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
-from common.configfile import CONFIG_DIR, load_toml
+from common.configfile import load_toml
+from common.impacts import NAMES as PRESET_NAMES
+from common.impacts import ImpactPresets, read_impact_presets
 from devices.base import Device, DeviceSpec, Option
 from devices.errors import DeviceOptionError
 from devices.samples import Sample
@@ -36,22 +37,10 @@ from devices.samples import Sample
 FIG9_POS_DEG = (-45.0, 0.0, 45.0)
 FIG9_DIR_DEG = (-45.0, 0.0, 45.0)
 FIG9_H = (0.0, 0.5, 1.0)
-FIG9_STRENGTHS = ("weak", "strong")
+FIG9_STRENGTHS = PRESET_NAMES
 # The paper's 54 conditions: (pos_deg, dir_deg, h, strength)
 FIGURE9_CONDITIONS: tuple[tuple[float, float, float, str], ...] = tuple(
     itertools.product(FIG9_POS_DEG, FIG9_DIR_DEG, FIG9_H, FIG9_STRENGTHS))
-
-
-def impact_presets(path: Path | None = None) -> dict[str, float]:
-    """``[impacts]`` weak, strong (N) and duration (s) of a config (the shipped paper.toml)."""
-    out = {"weak": 100.0, "strong": 600.0, "duration": 0.1}
-    p = path or CONFIG_DIR / "paper.toml"
-    if p.is_file():
-        sec = load_toml(p).table("impacts")
-        out["weak"] = sec.float("weak", out["weak"], min=0.0)
-        out["strong"] = sec.float("strong", out["strong"], min=0.0)
-        out["duration"] = sec.float("duration", out["duration"], min=0.0, min_exclusive=True)
-    return out
 
 
 def impact_force(magnitude: float, pos_deg: float, dir_deg: float) -> np.ndarray:
@@ -238,7 +227,7 @@ class ImpactMock(_ForceMock):
     from its config's ``[impacts]`` before opening; alone, the shipped paper.toml's apply.
     """
 
-    presets: dict[str, float] | None = None
+    presets: ImpactPresets | None = None
 
     SHAPE = Option("shape", str, "square", "pulse shape: square or halfsine",
                    choices=("square", "halfsine"))
@@ -246,7 +235,7 @@ class ImpactMock(_ForceMock):
     def _connect(self) -> None:
         super()._connect()
         if self.presets is None:
-            self.presets = impact_presets()
+            self.presets = read_impact_presets()
         self.impacts: list[Impact] = []
         self._next_impact = 0
 
@@ -293,8 +282,8 @@ class ImpactMock(_ForceMock):
         return w, extras
 
     def _preset_magnitude(self, value: str) -> tuple[float, str | None]:
-        if value in ("weak", "strong"):
-            return self.presets[value], value
+        if value in PRESET_NAMES:
+            return self.presets.magnitude(value), value
         try:
             m = float(value)
         except ValueError:
@@ -346,7 +335,7 @@ class ImpactsMock(ImpactMock):
             if sec.has("force"):
                 mag, strength = float(np.linalg.norm(force)), None
             out.append(Impact(t=sec.float("t", min=0.0), force=tuple(force),
-                              duration=sec.float("duration", self.presets["duration"],
+                              duration=sec.float("duration", self.presets.duration,
                                                  min=0.0, min_exclusive=True),
                               h=sec.float("h", 1.0, min=0.0), pos_deg=pos, dir_deg=dirn,
                               magnitude=mag, strength=strength))
@@ -368,7 +357,7 @@ class ImpactsMock(ImpactMock):
         else:
             force = impact_force(mag, o["pos_deg"], o["dir_deg"])
         return Impact(t=o["t"] + index * o["repeat"], force=tuple(force.tolist()),
-                      duration=o["duration"] or self.presets["duration"], h=o["h"],
+                      duration=o["duration"] or self.presets.duration, h=o["h"],
                       pos_deg=o["pos_deg"], dir_deg=o["dir_deg"], magnitude=mag,
                       strength=strength)
 
@@ -412,10 +401,10 @@ class RandomImpactsMock(ImpactMock):
         if o["count"] and index >= o["count"]:
             return None
         pos, dirn, h, strength = FIGURE9_CONDITIONS[self.condition_index(index)]
-        mag = self.presets[strength]
+        mag = self.presets.magnitude(strength)
         return Impact(t=o["start"] + index * o["interval"],
                       force=tuple(impact_force(mag, pos, dirn).tolist()),
-                      duration=o["duration"] or self.presets["duration"], h=h, pos_deg=pos,
+                      duration=o["duration"] or self.presets.duration, h=h, pos_deg=pos,
                       dir_deg=dirn, magnitude=mag, strength=strength)
 
 

@@ -31,6 +31,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from common.errors import UserError
+from common.paths import open_for_writing
 from interact.channels import CHANNELS, SCHEMA_ENCODING, decode
 
 FORMAT = "interact-session/1"
@@ -57,14 +58,7 @@ class Recorder:
              t0_unix_ns: int, flush_ms: float = 50.0) -> Recorder:
         """Create the file; an unwritable path is a one-line UserError here, at the start."""
         p = Path(path)
-        blocker = next((a for a in p.parents if a.exists() and not a.is_dir()), None)
-        if blocker is not None:
-            raise UserError(f"--record {p}: cannot write: {blocker} is a file, not a directory")
-        try:
-            p.parent.mkdir(parents=True, exist_ok=True)
-            f = p.open("wb")
-        except OSError as exc:
-            raise UserError(f"--record {p}: cannot write: {exc.strerror or exc}") from None
+        f = open_for_writing(p, "--record", "wb")
         rec = cls(p, list(device_names), t0_unix_ns, flush_ms)
         rec._f = f
         rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.LZ4)

@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from common.configfile import parse_bool
 from common.errors import ConfigError
 from sim.config import CharacterConfig
 from sim.impacts import Impact, impact_geometry, surface_point
@@ -131,12 +132,11 @@ class Route:
             if kw["hold_s"] < 0:
                 raise ConfigError(f"{where}: hold_s={data['hold_s']!r}: must be >= 0")
         if "torque" in data:
-            v = data["torque"]
-            if isinstance(v, str) and v.lower() in ("1", "0", "true", "false", "yes", "no"):
-                v = v.lower() in ("1", "true", "yes")
-            if not isinstance(v, bool):
-                raise ConfigError(f"{where}: torque={data['torque']!r}: must be true or false")
-            kw["torque"] = v
+            try:
+                kw["torque"] = parse_bool(data["torque"])
+            except ValueError:
+                raise ConfigError(f"{where}: torque={data['torque']!r}: must be true or "
+                                  "false") from None
         return cls(**kw)
 
 

@@ -30,7 +30,6 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,6 +37,8 @@ import numpy as np
 import devices
 from common.configfile import Section, load_toml, parse_toml_text, resolve_config
 from common.errors import ConfigError, UserError
+from common.paths import open_for_writing
+from common.settings import read_settings, setting
 from devices.base import Device, DeviceInfo
 from devices.errors import DeviceError
 from devices.mock import ImpactMock
@@ -60,17 +61,23 @@ COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not
 
 @dataclass(frozen=True)
 class LoopSettings:
-    spin_us: float = DEFAULT_SPIN_US  # spin this long before each tick (after sleeping)
-    max_catchup: int = DEFAULT_MAX_CATCHUP  # late ticks run back to back, then dropped
-    realtime: bool = True  # ask for SCHED_FIFO (wall clock only; falls back quietly)
-    snapshot_every: int = 4  # ticks between shared-memory snapshots
+    spin_us: float = setting(DEFAULT_SPIN_US, min=0.0, max=10_000.0, unit="us",
+                             doc="spin this long before each tick (after sleeping)")
+    max_catchup: int = setting(DEFAULT_MAX_CATCHUP, min=0, max=10_000,
+                               doc="late ticks run back to back, then dropped")
+    realtime: bool = setting(True, doc="ask for SCHED_FIFO (wall clock only; falls back "
+                                       "quietly)")
+    snapshot_every: int = setting(4, min=1, doc="ticks between shared-memory snapshots")
 
 
 @dataclass(frozen=True)
 class RecordSettings:
-    state_rate_hz: float = 100.0  # /characters/state messages per simulated second
-    flush_ms: float = 50.0  # chunk length: what SIGKILL can lose at most
-    max_samples_per_tick: int = 50  # per device; beyond it samples are counted, not written
+    state_rate_hz: float = setting(100.0, min=0.1, max=100_000.0, unit="Hz",
+                                   doc="/characters/state messages per simulated second")
+    flush_ms: float = setting(50.0, min=1.0, max=10_000.0, unit="ms",
+                              doc="chunk length: what SIGKILL can lose at most")
+    max_samples_per_tick: int = setting(50, min=1, doc="per device; beyond it samples are "
+                                                       "counted, not written")
 
 
 @dataclass(frozen=True)
@@ -172,19 +179,9 @@ def load_session_config(path: str | None, text: str | None = None,
 
 def loop_settings(sess: Section) -> tuple[LoopSettings, RecordSettings, float | None]:
     """Read ``[session]``: loop and recording settings, and ``rate_hz`` (None = 1 / dt)."""
-    d, r = LoopSettings(), RecordSettings()
     rate = sess.float("rate_hz", 0.0, min=0.0, max=100_000.0) or None
-    loop = LoopSettings(
-        spin_us=sess.float("spin_us", d.spin_us, min=0.0, max=10_000.0),
-        max_catchup=sess.int("max_catchup", d.max_catchup, min=0, max=10_000),
-        realtime=sess.bool("realtime", d.realtime),
-        snapshot_every=sess.int("snapshot_every", d.snapshot_every, min=1),
-    )
-    rec = RecordSettings(
-        state_rate_hz=sess.float("state_rate_hz", r.state_rate_hz, min=0.1, max=100_000.0),
-        flush_ms=sess.float("flush_ms", r.flush_ms, min=1.0, max=10_000.0),
-        max_samples_per_tick=sess.int("max_samples_per_tick", r.max_samples_per_tick, min=1),
-    )
+    loop = read_settings(LoopSettings, sess, strict=False)
+    rec = read_settings(RecordSettings, sess, strict=False)
     sess.check_unknown()
     return loop, rec, rate
 
@@ -312,9 +309,7 @@ class Session:
                 else:
                     dev = devices.create(e.url, clock=self.clock)
                 if isinstance(dev, ImpactMock):  # weak/strong mean this session's presets
-                    imp = self.cfg.impacts
-                    dev.presets = {"weak": imp.weak, "strong": imp.strong,
-                                   "duration": imp.duration}
+                    dev.presets = self.cfg.impacts
                 if self.clock.simulated and dev._uses_thread():
                     raise UserError(f"{e.url}: reads real hardware on its own thread; it "
                                     "needs the wall clock (drop --sim-clock)")
@@ -421,12 +416,7 @@ class Session:
             if opts.trajectory_out:
                 from sim.trajectory import TrajectoryWriter
 
-                try:
-                    Path(opts.trajectory_out).parent.mkdir(parents=True, exist_ok=True)
-                    out = Path(opts.trajectory_out).open("w", newline="")
-                except OSError as exc:
-                    raise UserError(f"--out {opts.trajectory_out}: cannot write: "
-                                    f"{exc.strerror or exc}") from None
+                out = open_for_writing(opts.trajectory_out, "--out", newline="")
                 self.trajectory = TrajectoryWriter(out)
             if opts.record:
                 self.recorder = Recorder.open(opts.record, self.metadata(), self.names,
@@ -947,18 +937,3 @@ class SessionProcess:
 
     def close(self) -> None:
         self.snap.close()
-
-
-def ensure_path_writable(path: str | None) -> None:
-    """Fail before any device opens when the recording path cannot be created."""
-    if not path:
-        return
-    p = Path(path)
-    if p.is_dir():
-        raise UserError(f"--record {p}: is a directory")
-    blocker = next((a for a in p.parents if a.exists() and not a.is_dir()), None)
-    if blocker is not None:
-        raise UserError(f"--record {p}: cannot write: {blocker} is a file, not a directory")
-    parent = p.parent if str(p.parent) else Path(".")
-    if parent.exists() and not os.access(parent, os.W_OK):
-        raise UserError(f"--record {p}: cannot write: permission denied on {parent}")

@@ -1,6 +1,8 @@
 """The simulation's configuration: typed, validated views of a TOML file like configs/paper.toml.
 
-Every number the physics, controller and AI use lives here, so an experiment is one file.
+Every number the physics, controller and AI use is declared here once, as a setting (default,
+range, unit; common/settings.py reads them), so an experiment is one file. configs/paper.toml
+lists every setting with its default and says what it means (a test holds the two equal).
 """
 
 from __future__ import annotations
@@ -11,35 +13,44 @@ from pathlib import Path
 
 from common.configfile import Section, load_toml, resolve_config
 from common.errors import ConfigError
+from common.impacts import ImpactPresets
+from common.settings import read_settings, setting
 
 DEFAULT_CONFIG = "paper.toml"
 
 
 @dataclass(frozen=True)
 class WorldConfig:
-    dt: float = 0.001
-    gravity: float = 9.81
-    spacing: float = 2.0
-    floor: bool = True
-    character_contacts: bool = True
+    dt: float = setting(0.001, min=1e-5, max=0.02, unit="s",
+                        doc="physics and control step: the 1 kHz loop")
+    gravity: float = setting(9.81, min=0.0, max=100.0, unit="m/s^2", doc="along -y")
+    spacing: float = setting(2.0, min=0.1, unit="m",
+                             doc="characters stand on a grid this far apart")
+    floor: bool = setting(True, doc="a floor plane at y = 0")
+    character_contacts: bool = setting(True, doc="characters collide with each other")
 
 
 @dataclass(frozen=True)
 class FloorConfig:
-    friction: float = 0.8
+    friction: float = setting(0.8, min=0.0, max=5.0,
+                              doc="Coulomb friction: limits the controller's |f_F| <= mu f_N")
 
 
 @dataclass(frozen=True)
 class CharacterConfig:
-    height: float = 1.5
-    mass: float = 40.0
-    inertia: tuple[float, float, float] = (10.0, 10.0, 10.0)
-    com_height: float = 0.8
-    trunk_half_width: float = 0.24
-    trunk_half_depth: float = 0.15
-    trunk_bottom: float = 0.1
-    foot_radius: float = 0.05
-    foot_half_width: float = 0.12
+    height: float = setting(1.5, min=0.2, max=5.0, unit="m")
+    mass: float = setting(40.0, min=0.0, min_exclusive=True, unit="kg")
+    inertia: tuple[float, float, float] = setting((10.0, 10.0, 10.0), unit="kg m^2",
+                                                  doc="principal moments")
+    com_height: float = setting(0.8, min=0.0, min_exclusive=True, unit="m",
+                                doc="centre of mass above the soles when upright")
+    trunk_half_width: float = setting(0.24, min=0.01, unit="m", doc="sideways semi-axis")
+    trunk_half_depth: float = setting(0.15, min=0.01, unit="m", doc="front-back semi-axis")
+    trunk_bottom: float = setting(0.1, min=0.0, unit="m",
+                                  doc="the trunk's lowest point above the soles")
+    foot_radius: float = setting(0.05, min=0.005, unit="m")
+    foot_half_width: float = setting(0.12, min=0.0, unit="m",
+                                     doc="half-length of the feet capsule, across the body")
 
     @property
     def trunk_half_height(self) -> float:
@@ -50,56 +61,78 @@ class CharacterConfig:
         """Height of the trunk ellipsoid's centre above the soles."""
         return self.trunk_bottom + self.trunk_half_height
 
+    def check(self, sec: Section) -> None:
+        if any(i <= 0 for i in self.inertia):
+            raise sec.error("inertia", "every principal moment must be > 0")
+        if self.com_height >= self.height:
+            raise sec.error("com_height", f"must be below the height ({self.height:g} m)")
+        if self.trunk_bottom >= self.height:
+            raise sec.error("trunk_bottom", f"must be below the height ({self.height:g} m)")
+        if 2 * self.foot_radius > self.com_height:
+            raise sec.error("foot_radius", "feet must fit below the centre of mass")
+
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    enabled: bool = True
-    q_velocity: float = 40.0
-    q_tilt: float = 400.0
-    q_tilt_rate: float = 10.0
-    r_force: float = 0.0005
-    r_torque: float = 0.002
-    max_leg_force: float = 220.0
-    min_leg_force: float = 0.0
-    cop_front: float = 0.14
-    cop_back: float = 0.07
-    cop_side: float = 0.10
-    yaw_kp: float = 60.0
-    yaw_kd: float = 40.0
-    yaw_torque_arm: float = 0.10
-    fall_tilt: float = math.radians(22.0)
-    recover_tilt: float = math.radians(6.0)
-    lying_tilt: float = math.radians(55.0)
-    rest_speed: float = 0.08
-    rest_rate: float = 0.4
-    brake_kd: float = 120.0
-    brake_rot_kd: float = 4.0
-    lying_kp: float = 150.0
-    lying_kd: float = 40.0
-    stand_duration: float = 2.5
-    stand_kp: float = 600.0
-    stand_kd: float = 120.0
-    stand_position_kp: float = 800.0
-    stand_position_kd: float = 300.0
-    upright_tilt: float = math.radians(4.0)
+    enabled: bool = setting(True)
+    # the LQR on the linearised inverted pendulum (eqs. 4-5): state and input weights
+    q_velocity: float = setting(40.0, min=0.0)
+    q_tilt: float = setting(400.0, min=0.0)
+    q_tilt_rate: float = setting(10.0, min=0.0)
+    r_force: float = setting(0.0005, min=0.0, min_exclusive=True)
+    r_torque: float = setting(0.002, min=0.0, min_exclusive=True)
+    max_leg_force: float = setting(220.0, min=0.0, unit="N", doc="cap on |f_F|")
+    min_leg_force: float = setting(0.0, min=0.0, unit="N", doc="softer commands are dropped")
+    cop_front: float = setting(0.14, min=0.0, unit="m", doc="CoP reach ahead (toes)")
+    cop_back: float = setting(0.07, min=0.0, unit="m", doc="CoP reach behind (heels)")
+    cop_side: float = setting(0.10, min=0.0, unit="m", doc="CoP reach to either side")
+    yaw_kp: float = setting(60.0, min=0.0, doc="heading spring toward an AI goal")
+    yaw_kd: float = setting(40.0, min=0.0, doc="heading damper")
+    yaw_torque_arm: float = setting(0.10, min=0.0, unit="m",
+                                    doc="|tau_y| <= mu f_N arm (the stance's torsion)")
+    fall_tilt: float = setting(math.radians(22.0), degrees=True, min=1.0, max=89.0,
+                               doc="upright -> falling beyond this tilt")
+    recover_tilt: float = setting(math.radians(6.0), degrees=True, min=0.1, max=89.0,
+                                  doc="falling -> upright back under this, slow")
+    lying_tilt: float = setting(math.radians(55.0), degrees=True, min=1.0, max=90.0,
+                                doc="falling -> fallen needs this tilt, and rest")
+    rest_speed: float = setting(0.08, min=0.0, unit="m/s", doc="at rest below this speed")
+    rest_rate: float = setting(0.4, min=0.0, unit="rad/s", doc="and this turn rate")
+    brake_kd: float = setting(120.0, min=0.0, doc="braking the horizontal velocity when down")
+    brake_rot_kd: float = setting(4.0, min=0.0, doc="braking the spin when down")
+    lying_kp: float = setting(400.0, min=0.0, unit="N m/rad", doc="pull toward lying flat")
+    lying_kd: float = setting(120.0, min=0.0, unit="N m s/rad", doc="damp the spin lying")
+    stand_duration: float = setting(2.5, min=0.1, unit="s", doc="the standing-up path")
+    stand_kp: float = setting(600.0, min=0.0, doc="standing up: orientation PD")
+    stand_kd: float = setting(120.0, min=0.0)
+    stand_position_kp: float = setting(800.0, min=0.0, doc="standing up: height PD")
+    stand_position_kd: float = setting(300.0, min=0.0)
+    upright_tilt: float = setting(math.radians(4.0), degrees=True, min=0.1, max=45.0,
+                                  doc="standing_up -> upright under this at the path's end")
+
+    def check(self, sec: Section) -> None:
+        if self.min_leg_force > self.max_leg_force:
+            raise sec.error("min_leg_force", "must not exceed max_leg_force")
+        if self.recover_tilt >= self.fall_tilt:
+            raise sec.error("recover_tilt_deg", "must be below fall_tilt_deg")
+        if self.lying_tilt <= self.fall_tilt:
+            raise sec.error("lying_tilt_deg", "must be above fall_tilt_deg")
 
 
 @dataclass(frozen=True)
 class AIConfig:
-    fallen_wait: float = 1.0
-    give_up_side_tilt: float = math.radians(35.0)
-    give_up_slide_speed: float = 0.15
-    give_up_slide_distance: float = 0.25
-    walk_speed: float = 0.8
-    walk_gain: float = 1.0
-    arrive_radius: float = 0.05
-
-
-@dataclass(frozen=True)
-class ImpactPresets:
-    weak: float = 100.0
-    strong: float = 600.0
-    duration: float = 0.1
+    fallen_wait: float = setting(1.0, min=0.0, unit="s",
+                                 doc="lying still this long before standing up")
+    give_up_side_tilt: float = setting(math.radians(35.0), degrees=True, min=1.0, max=90.0,
+                                       doc="fallen sideways beyond this: do not stand up")
+    give_up_slide_speed: float = setting(0.15, min=0.0, unit="m/s",
+                                         doc="moving faster: do not start standing up")
+    give_up_slide_distance: float = setting(0.25, min=0.0, unit="m",
+                                            doc="feet pushed this far while standing: give up")
+    walk_speed: float = setting(0.8, min=0.0, unit="m/s", doc="toward a goal position")
+    walk_gain: float = setting(1.0, min=0.0, unit="1/s",
+                               doc="target velocity = gain * distance, capped")
+    arrive_radius: float = setting(0.05, min=0.0, unit="m")
 
 
 @dataclass(frozen=True)
@@ -139,117 +172,21 @@ def load_sim_config(path: str | Path | None = None) -> SimConfig:
     return replace(cfg, source=str(p), text=text)
 
 
+TABLES = {"world": WorldConfig, "floor": FloorConfig, "character": CharacterConfig,
+          "controller": ControllerConfig, "ai": AIConfig, "impacts": ImpactPresets}
+"""Each table of a simulation config and the settings it holds."""
+
+
 def config_from_section(root: Section) -> SimConfig:
-    """Build a SimConfig from a parsed TOML root; missing keys take the paper's defaults."""
-    d = SimConfig()
-    w = root.table("world")
-    world = WorldConfig(
-        dt=w.float("dt", d.world.dt, min=1e-5, max=0.02),
-        gravity=w.float("gravity", d.world.gravity, min=0.0, max=100.0),
-        spacing=w.float("spacing", d.world.spacing, min=0.1),
-        floor=w.bool("floor", d.world.floor),
-        character_contacts=w.bool("character_contacts", d.world.character_contacts),
-    )
-    w.check_unknown()
-
-    f = root.table("floor")
-    floor = FloorConfig(friction=f.float("friction", d.floor.friction, min=0.0, max=5.0))
-    f.check_unknown()
-
-    c = root.table("character")
-    dc = d.character
-    character = CharacterConfig(
-        height=c.float("height", dc.height, min=0.2, max=5.0),
-        mass=c.float("mass", dc.mass, min=0.0, min_exclusive=True),
-        inertia=c.vector("inertia", 3, list(dc.inertia)),
-        com_height=c.float("com_height", dc.com_height, min=0.0, min_exclusive=True),
-        trunk_half_width=c.float("trunk_half_width", dc.trunk_half_width, min=0.01),
-        trunk_half_depth=c.float("trunk_half_depth", dc.trunk_half_depth, min=0.01),
-        trunk_bottom=c.float("trunk_bottom", dc.trunk_bottom, min=0.0),
-        foot_radius=c.float("foot_radius", dc.foot_radius, min=0.005),
-        foot_half_width=c.float("foot_half_width", dc.foot_half_width, min=0.0),
-    )
-    if any(i <= 0 for i in character.inertia):
-        raise c.error("inertia", "every principal moment must be > 0")
-    if character.com_height >= character.height:
-        raise c.error("com_height", f"must be below the height ({character.height:g} m)")
-    if character.trunk_bottom >= character.height:
-        raise c.error("trunk_bottom", f"must be below the height ({character.height:g} m)")
-    if 2 * character.foot_radius > character.com_height:
-        raise c.error("foot_radius", "feet must fit below the centre of mass")
-    c.check_unknown()
-
-    k = root.table("controller")
-    dk = d.controller
-    controller = ControllerConfig(
-        enabled=k.bool("enabled", dk.enabled),
-        q_velocity=k.float("q_velocity", dk.q_velocity, min=0.0),
-        q_tilt=k.float("q_tilt", dk.q_tilt, min=0.0),
-        q_tilt_rate=k.float("q_tilt_rate", dk.q_tilt_rate, min=0.0),
-        r_force=k.float("r_force", dk.r_force, min=0.0, min_exclusive=True),
-        r_torque=k.float("r_torque", dk.r_torque, min=0.0, min_exclusive=True),
-        max_leg_force=k.float("max_leg_force", dk.max_leg_force, min=0.0),
-        min_leg_force=k.float("min_leg_force", dk.min_leg_force, min=0.0),
-        cop_front=k.float("cop_front", dk.cop_front, min=0.0),
-        cop_back=k.float("cop_back", dk.cop_back, min=0.0),
-        cop_side=k.float("cop_side", dk.cop_side, min=0.0),
-        yaw_kp=k.float("yaw_kp", dk.yaw_kp, min=0.0),
-        yaw_kd=k.float("yaw_kd", dk.yaw_kd, min=0.0),
-        yaw_torque_arm=k.float("yaw_torque_arm", dk.yaw_torque_arm, min=0.0),
-        fall_tilt=_deg(k, "fall_tilt_deg", dk.fall_tilt, 1.0, 89.0),
-        recover_tilt=_deg(k, "recover_tilt_deg", dk.recover_tilt, 0.1, 89.0),
-        lying_tilt=_deg(k, "lying_tilt_deg", dk.lying_tilt, 1.0, 90.0),
-        rest_speed=k.float("rest_speed", dk.rest_speed, min=0.0),
-        rest_rate=k.float("rest_rate", dk.rest_rate, min=0.0),
-        brake_kd=k.float("brake_kd", dk.brake_kd, min=0.0),
-        brake_rot_kd=k.float("brake_rot_kd", dk.brake_rot_kd, min=0.0),
-        lying_kp=k.float("lying_kp", dk.lying_kp, min=0.0),
-        lying_kd=k.float("lying_kd", dk.lying_kd, min=0.0),
-        stand_duration=k.float("stand_duration", dk.stand_duration, min=0.1),
-        stand_kp=k.float("stand_kp", dk.stand_kp, min=0.0),
-        stand_kd=k.float("stand_kd", dk.stand_kd, min=0.0),
-        stand_position_kp=k.float("stand_position_kp", dk.stand_position_kp, min=0.0),
-        stand_position_kd=k.float("stand_position_kd", dk.stand_position_kd, min=0.0),
-        upright_tilt=_deg(k, "upright_tilt_deg", dk.upright_tilt, 0.1, 45.0),
-    )
-    if controller.min_leg_force > controller.max_leg_force:
-        raise k.error("min_leg_force", "must not exceed max_leg_force")
-    if controller.recover_tilt >= controller.fall_tilt:
-        raise k.error("recover_tilt_deg", "must be below fall_tilt_deg")
-    if controller.lying_tilt <= controller.fall_tilt:
-        raise k.error("lying_tilt_deg", "must be above fall_tilt_deg")
-    k.check_unknown()
-
-    a = root.table("ai")
-    da = d.ai
-    ai = AIConfig(
-        fallen_wait=a.float("fallen_wait", da.fallen_wait, min=0.0),
-        give_up_side_tilt=_deg(a, "give_up_side_tilt_deg", da.give_up_side_tilt, 1.0, 90.0),
-        give_up_slide_speed=a.float("give_up_slide_speed", da.give_up_slide_speed, min=0.0),
-        give_up_slide_distance=a.float(
-            "give_up_slide_distance", da.give_up_slide_distance, min=0.0
-        ),
-        walk_speed=a.float("walk_speed", da.walk_speed, min=0.0),
-        walk_gain=a.float("walk_gain", da.walk_gain, min=0.0),
-        arrive_radius=a.float("arrive_radius", da.arrive_radius, min=0.0),
-    )
-    a.check_unknown()
-
-    i = root.table("impacts")
-    di = d.impacts
-    impacts = ImpactPresets(
-        weak=i.float("weak", di.weak, min=0.0),
-        strong=i.float("strong", di.strong, min=0.0),
-        duration=i.float("duration", di.duration, min=0.0, min_exclusive=True),
-    )
-    i.check_unknown()
-
+    """Build a SimConfig from a parsed TOML root; missing keys take the declared defaults
+    (those of configs/paper.toml)."""
+    tables = {name: read_settings(cls, root.table(name)) for name, cls in TABLES.items()}
     objects = tuple(_object(s) for s in root.tables("objects"))
     names = [o.name for o in objects]
     if len(set(names)) != len(names):
         raise ConfigError(f"{root.origin}: [[objects]] names must be unique")
     root.check_unknown()
-    return SimConfig(world, floor, character, controller, ai, impacts, objects, root.origin)
+    return SimConfig(**tables, objects=objects, source=root.origin)
 
 
 def _object(s: Section) -> ObjectConfig:
@@ -267,8 +204,4 @@ def _object(s: Section) -> ObjectConfig:
     )
     s.check_unknown()
     return obj
-
-
-def _deg(s: Section, key: str, default_rad: float, lo: float, hi: float) -> float:
-    return math.radians(s.float(key, math.degrees(default_rad), min=lo, max=hi))
 

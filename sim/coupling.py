@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from common.configfile import Section, load_toml, resolve_config
+from common.settings import read_settings, setting
 from sim.model import ProxyBody
 from sim.world import World
 
@@ -57,17 +58,20 @@ RELEASED_DRAG = 20.0  # 1/s: a released proxy's velocity decays with this rate
 class CouplingConfig:
     """How one handle maps into the world and how hard it couples (SI units, world side)."""
 
-    scale: float = 10.0  # world metres per device metre
-    offset: tuple[float, float, float] = (0.0, 1.1, 0.45)  # world position of device origin
-    stiffness: float = 5000.0  # N/m, world spring (lowered by the handle's limits)
-    damping: float = 40.0  # N s/m
-    force_scale: float = 0.02  # device newtons per world newton
-    max_world_force: float = 500.0  # N, a cap even for handles without a force limit
-    proxy_radius: float = 0.06
-    proxy_mass: float = 0.5
-    proxy_friction: float = 0.3
-    collide_floor: bool = False
-    passivity: bool = True  # the passivity observer/controller
+    scale: float = setting(10.0, min=0.0, min_exclusive=True, doc="world metres per device metre")
+    offset: tuple[float, float, float] = setting((0.0, 1.1, 0.45), unit="m",
+                                                 doc="world position of the device origin")
+    stiffness: float = setting(5000.0, min=0.0, unit="N/m",
+                               doc="world spring (lowered to the handle's limits)")
+    damping: float = setting(40.0, min=0.0, unit="N s/m")
+    force_scale: float = setting(0.02, min=0.0, doc="device newtons per world newton")
+    max_world_force: float = setting(500.0, min=0.0, unit="N",
+                                     doc="a cap even for handles without a force limit")
+    proxy_radius: float = setting(0.06, min=0.001, unit="m")
+    proxy_mass: float = setting(0.5, min=0.0, min_exclusive=True, unit="kg")
+    proxy_friction: float = setting(0.3, min=0.0)
+    collide_floor: bool = setting(False, doc="the proxy touches the floor")
+    passivity: bool = setting(True, doc="the passivity observer/controller")
 
     def proxy(self) -> ProxyBody:
         return ProxyBody(radius=self.proxy_radius, mass=self.proxy_mass, position=self.offset,
@@ -90,22 +94,7 @@ def proxies(configs: Sequence[CouplingConfig]) -> tuple[ProxyBody, ...]:
 
 def coupling_config(sec: Section, base: CouplingConfig | None = None) -> CouplingConfig:
     """A ``[coupling]``-style table; missing keys take those of ``base`` (the defaults)."""
-    d = base or CouplingConfig()
-    cfg = CouplingConfig(
-        scale=sec.float("scale", d.scale, min=0.0, min_exclusive=True),
-        offset=tuple(sec.vector("offset", 3, list(d.offset))),
-        stiffness=sec.float("stiffness", d.stiffness, min=0.0),
-        damping=sec.float("damping", d.damping, min=0.0),
-        force_scale=sec.float("force_scale", d.force_scale, min=0.0),
-        max_world_force=sec.float("max_world_force", d.max_world_force, min=0.0),
-        proxy_radius=sec.float("proxy_radius", d.proxy_radius, min=0.001),
-        proxy_mass=sec.float("proxy_mass", d.proxy_mass, min=0.0, min_exclusive=True),
-        proxy_friction=sec.float("proxy_friction", d.proxy_friction, min=0.0),
-        collide_floor=sec.bool("collide_floor", d.collide_floor),
-        passivity=sec.bool("passivity", d.passivity),
-    )
-    sec.check_unknown()
-    return cfg
+    return read_settings(CouplingConfig, sec, base)
 
 
 def load_coupling_config(path: str | Path | None = None) -> CouplingConfig:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.errors import UserError
+from common.impacts import NAMES as PRESET_NAMES
 from sim.config import CharacterConfig, SimConfig
 
 
@@ -72,8 +73,8 @@ def parse_impact(spec: str, cfg: SimConfig, n_characters: int) -> Impact:
             raise UserError(f"--impact {spec!r}: {key}={values[key]!r} is not finite")
         return x
 
-    presets = {"weak": cfg.impacts.weak, "strong": cfg.impacts.strong}
-    force = presets[values["force"]] if values["force"] in presets else number("force")
+    force = cfg.impacts.magnitude(values["force"]) if values["force"] in PRESET_NAMES \
+        else number("force")
     impact = Impact(
         at=number("at"),
         force=force,

@@ -84,12 +84,12 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from common.errors import UserError
+    from common.paths import check_writable
     from interact.forcelog import CsvOptions, parse_pairs
     from interact.frontend import display_available, run_windowed
     from interact.replay import plan_from_csv, plan_from_mcap
     from interact.session import (
         SessionOptions,
-        ensure_path_writable,
         load_session_config,
         run_session,
     )
@@ -101,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--speed {args.speed:g}: must be > 0")
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration {args.duration:g}: must be > 0")
-    ensure_path_writable(args.record)
+    if args.record:
+        check_writable(args.record, "--record")
     if _is_mcap(path):
         plan = plan_from_mcap(path)
     else:

@@ -84,11 +84,11 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from common.errors import UserError
+    from common.paths import check_writable
     from interact.frontend import display_available, run_video, run_windowed
     from interact.session import (
         SessionOptions,
         device_entries,
-        ensure_path_writable,
         load_session_config,
         loop_settings,
         run_session,
@@ -109,7 +109,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = with_rate(cfg, args.rate or rate)
     if args.no_realtime:
         loop = replace(loop, realtime=False)
-    ensure_path_writable(args.record)
+    if args.record:
+        check_writable(args.record, "--record")
     coupling = session_coupling(cfg)
     opts = SessionOptions(
         sim=cfg, n_characters=args.characters, coupling=coupling,

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import devices
-from devices.mock import FIGURE9_CONDITIONS, impact_force, impact_presets
+from common.impacts import ImpactPresets, read_impact_presets
+from devices.mock import FIGURE9_CONDITIONS, impact_force
 
 
 def _run(url, steps, dt=0.01):
@@ -47,7 +48,7 @@ def test_seeds_differ():
 
 def test_random_impacts_draw_exactly_the_54_conditions():
     assert len(FIGURE9_CONDITIONS) == 54 == len(set(FIGURE9_CONDITIONS))
-    presets = impact_presets()
+    presets = read_impact_presets()
     samples, dev = _run("mock://random-impacts?seed=5&interval=0.2&start=0.1&count=108&rate=200",
                         2300)
     drawn = [(i.pos_deg, i.dir_deg, i.h, i.strength) for i in dev.impacts]
@@ -61,7 +62,7 @@ def test_random_impacts_draw_exactly_the_54_conditions():
         e = s.extras
         assert e["pos_deg"] in (-45, 0, 45) and e["dir_deg"] in (-45, 0, 45)
         assert e["h"] in (0.0, 0.5, 1.0) and e["strength"] in ("weak", "strong")
-        assert e["magnitude"] == presets[e["strength"]]
+        assert e["magnitude"] == presets.magnitude(e["strength"])
         assert np.allclose(s.force, impact_force(e["magnitude"], e["pos_deg"], e["dir_deg"]))
     # uniform draws stay inside the grid too
     _, dev = _run("mock://random-impacts?seed=5&interval=0.1&start=0&draw=uniform&count=60",
@@ -88,13 +89,13 @@ def test_impact_geometry_and_timing():
 def test_presets_from_paper_toml_and_impact_file(tmp_path):
     cfg = tmp_path / "paper.toml"
     cfg.write_text("[impacts]\nweak = 40.0\nstrong = 400.0\nduration = 0.2\n")
-    assert impact_presets(cfg) == {"weak": 40.0, "strong": 400.0, "duration": 0.2}
+    assert read_impact_presets(cfg) == ImpactPresets(weak=40.0, strong=400.0, duration=0.2)
     script = tmp_path / "push.toml"
     script.write_text("[[impact]]\nt = 0.2\nmagnitude = 'weak'\nh = 1.0\n"
                       "[[impact]]\nt = 0.5\nforce = [0.0, 0.0, -50.0]\nduration = 0.01\n")
     samples, dev = _run(f"mock://impacts?file={script}", 100)
     assert [i.t for i in dev.impacts] == [0.2, 0.5]
-    assert dev.impacts[0].magnitude == impact_presets()["weak"]
+    assert dev.impacts[0].magnitude == read_impact_presets().weak
     assert sum(1 for s in samples if s.extras.get("impact") == 1) == 10
 
 

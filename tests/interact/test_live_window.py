@@ -7,7 +7,8 @@ from __future__ import annotations
 import glfw
 import numpy as np
 
-from devices.mock import FIG9_DIR_DEG, FIG9_H, FIG9_POS_DEG, impact_presets
+from common.impacts import read_impact_presets
+from devices.mock import FIG9_DIR_DEG, FIG9_H, FIG9_POS_DEG
 from interact.frontend import (
     IMPACTS_LABEL,
     LiveView,
@@ -68,11 +69,11 @@ def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_pa
         if "impact" in s.get("extras", {}):
             hits.setdefault(s["extras"]["impact"], s)
     assert {0, 1} <= set(hits)
-    presets = impact_presets()
+    presets = read_impact_presets()
     for s in hits.values():  # Figure 9 conditions
         ex = s["extras"]
         assert ex["pos_deg"] in FIG9_POS_DEG and ex["dir_deg"] in FIG9_DIR_DEG
-        assert ex["h"] in FIG9_H and ex["magnitude"] == presets[ex["strength"]]
+        assert ex["h"] in FIG9_H and ex["magnitude"] == presets.magnitude(ex["strength"])
     assert 150 <= hits[0]["tick"] - t_on <= 300  # 0.2 s after the key (and a poll)
     # routed like any other device: the impact's force on character 0
     pushed = [r for m in got.topic("/forces/applied") for r in m["routes"] if r["device"] == 1]
