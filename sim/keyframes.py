@@ -150,8 +150,22 @@ class KeyframeSet:
         raise KeyError(name)
 
 
+def shipped_sets() -> list[str]:
+    """Names of the keyframe sets shipped in configs/keyframes/ (``--keyframes NAME``)."""
+    return sorted(p.stem for p in (CONFIG_DIR / "keyframes").glob("*.toml"))
+
+
 def resolve_set(path: str | Path | None) -> Path:
-    return resolve_config(path, DEFAULT_SET)
+    """A set file: ``path`` as given, else a shipped set by name (``paper``, or
+    ``keyframes/paper.toml`` under configs/), else the default."""
+    if path is None or Path(path).is_file():
+        return resolve_config(path, DEFAULT_SET)
+    name = Path(path)
+    for cand in (CONFIG_DIR / "keyframes" / f"{name.name}.toml", CONFIG_DIR / name):
+        if not name.is_absolute() and len(name.parts) <= 2 and cand.is_file():
+            return cand
+    raise ConfigError(f"{path}: no such keyframe set file (shipped sets: "
+                      f"{', '.join(shipped_sets())})")
 
 
 def load_keyframe_set(path: str | Path | None = None, skeleton: Skeleton | None = None

@@ -1,4 +1,5 @@
-"""``interact keyframes list|import``: inspect a keyframe set; turn glTF clips into a set."""
+"""``interact keyframes list|sheet|plot|import``: inspect a keyframe set (as text, as pose
+thumbnails, as Figure 8 with a reaction's path), turn glTF clips into a set."""
 
 from __future__ import annotations
 
@@ -11,32 +12,58 @@ from common.errors import UserError
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("keyframes", help="inspect keyframe sets, import glTF clips",
-                       description=__doc__.splitlines()[0])
+                       description=" ".join(__doc__.split()))
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     ls = actions.add_parser("list", help="every keyframe of a set with its coordinates in Q",
                             description="Every keyframe of a set: its animation, coordinates "
                             "in Q (angles in radians in --json) and its pose.")
-    ls.add_argument("--set", metavar="FILE", help="keyframe set TOML "
-                    "(default: configs/keyframes/paper.toml)")
+    add_keyframes_option(ls)
     ls.add_argument("--json", action="store_true", help="a JSON list with the poses as "
                     "joint -> [w, x, y, z]")
     ls.set_defaults(func=_list)
+    sheet = actions.add_parser(
+        "sheet", help="every keyframe as a labelled pose thumbnail (PNG)",
+        description="Every keyframe of a set drawn as a small pose thumbnail, one row per "
+        "animation, grouped by behaviour, labelled with its coordinates in Q: what an "
+        "animator reviews first.")
+    add_keyframes_option(sheet)
+    sheet.add_argument("--out", metavar="SHEET.png", required=True, help="write the PNG here")
+    sheet.set_defaults(func=_sheet)
+    plot = actions.add_parser(
+        "plot", help="Figure 8 for a set: its keyframes in Q, a reaction's path over them",
+        description="The paper's Figure 8 for a set: its animations as lines of keyframes in "
+        "the (theta_x, theta_z) and (d_x, d_z) planes for each behaviour; with --trajectory, "
+        "each character's path through Q (the correspondence function, coloured by time) "
+        "drawn over them.")
+    add_keyframes_option(plot)
+    plot.add_argument("--trajectory", metavar="TRAJ.csv|FILE.mcap",
+                      help="a trajectory CSV (interact simulate/replay) or a recording")
+    plot.add_argument("--out", metavar="Q.png", required=True, help="write the figure here "
+                      "(.png, .svg, .pdf)")
+    plot.set_defaults(func=_plot)
     imp = actions.add_parser(
         "import", help="read glTF animation clips into a keyframe set TOML",
         description="Place the clips of a glTF 2.0 file on lines of Q as a mapping file says "
         "(clip -> animation, behaviour, dimension, range) and write them as an editable set.")
     imp.add_argument("mapping", metavar="MAPPING.toml", help="the mapping file (it names the "
                      "glTF file)")
-    imp.add_argument("--set", metavar="FILE", help="the set whose dimensions, behaviours and "
-                     "skeleton the clips are placed in (default: the paper set)")
+    add_keyframes_option(imp, "the set whose dimensions, behaviours and skeleton the clips "
+                         "are placed in (default: the paper set)")
     imp.add_argument("--out", metavar="SET.toml", required=True, help="write the set here")
     imp.set_defaults(func=_import)
+
+
+def add_keyframes_option(p: argparse.ArgumentParser, help: str | None = None) -> None:
+    """``--keyframes FILE`` (the project's one name for a keyframe set; ``--set`` is kept as
+    an alias) into ``args.keyframes``."""
+    p.add_argument("--keyframes", "--set", dest="keyframes", metavar="FILE",
+                   help=help or "keyframe set TOML (default: configs/keyframes/paper.toml)")
 
 
 def _list(args: argparse.Namespace) -> int:
     from sim.keyframes import load_keyframe_set
 
-    kset = load_keyframe_set(args.set)
+    kset = load_keyframe_set(args.keyframes)
     names = kset.skeleton.names
     if args.json:
         out = []
@@ -63,11 +90,38 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sheet(args: argparse.Namespace) -> int:
+    from render.keyframe_sheet import render_sheet
+    from sim.keyframes import load_keyframe_set
+
+    kset = load_keyframe_set(args.keyframes)
+    out = render_sheet(kset, args.out)
+    print(f"wrote {out}: {len(kset.keyframes)} keyframes of {len(kset.animations)} "
+          f"animations ({kset.path})")
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from render.keyframe_plot import plot_keyframes
+    from sim.keyframes import load_keyframe_set
+
+    kset = load_keyframe_set(args.keyframes)
+    traj = None
+    if args.trajectory:
+        from interact.trajectories import load_trajectory
+
+        traj = load_trajectory(args.trajectory)
+    out = plot_keyframes(kset, args.out, traj)
+    print(f"wrote {out}" + (f" with the path of {len(traj.ids)} character(s) over "
+                            f"{traj.duration:g} s" if traj is not None else ""))
+    return 0
+
+
 def _import(args: argparse.Namespace) -> int:
     from sim.gltf_io import import_clips, write_set_toml
     from sim.keyframes import load_keyframe_set
 
-    kset = load_keyframe_set(args.set)
+    kset = load_keyframe_set(args.keyframes)
     animations = import_clips(kset, args.mapping)
     if not animations:
         raise UserError(f"{args.mapping}: no clips mapped")

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
+from interact.commands.keyframes import add_keyframes_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,8 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="The keyframe set's interpolated pose (joint -> [w, x, y, z]) at a point "
         "of the keyframe space, or for every row of a trajectory CSV through the "
         "correspondence function (paper §5.2).")
-    p.add_argument("--set", metavar="FILE", help="keyframe set TOML "
-                   "(default: configs/keyframes/paper.toml)")
+    add_keyframes_option(p)
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--at", metavar="SPEC", help='"theta_x=...,theta_z=...,d_x=...,d_z=...,'
                       'b=NAME": angles in radians; omitted coordinates take their defaults')
@@ -38,7 +38,7 @@ def _run(args: argparse.Namespace) -> int:
         raise UserError("--trajectory needs --out POSES.csv")
     if args.at and args.out:
         raise UserError("--out goes with --trajectory; --at prints JSON")
-    kset = load_keyframe_set(args.set)
+    kset = load_keyframe_set(args.keyframes)
     space = PoseSpace(kset)
     if args.at:
         q, b = parse_point(kset, args.at)
