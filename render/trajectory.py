@@ -18,6 +18,7 @@ import numpy as np
 from common.errors import UserError
 from render.camera import Camera
 from render.snapshot import SceneBuilder, Snapshot
+from sim.clip import Clip
 from sim.state import CharacterState
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
@@ -165,24 +166,35 @@ def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Cam
                 speed: float = 1.0, pose_fn: Callable[[Snapshot], np.ndarray | None] | None
                 = None, samples: int = 4, times: np.ndarray | None = None
                 ) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
-    """Yield (time, snapshot, RGB image) for each frame, in time order. A stateful pose source
-    (:class:`render.snapshot.KeyframePoser`) is also shown every sample between frames, so
-    it integrates the motion at the file's rate however sparse the frames are."""
+    """Yield (time, snapshot, RGB image) for each frame, in time order, posed by
+    :func:`posed`."""
     from render.offscreen import Offscreen
 
     times = traj.frame_times(fps, speed) if times is None else np.asarray(times, float)
     targets = aim_camera(camera, traj, times)
     builder = SceneBuilder(pose_fn=pose_fn)
-    last = -np.inf
     with Offscreen(size, samples=samples) as off:
-        for t, target in zip(times, targets, strict=True):
-            if pose_fn is not None:
-                for ts in traj.t[(traj.t > last) & (traj.t < t)]:
-                    pose_fn(traj.snapshot(float(ts)))
-            last = t
+        for snap, target in zip(posed(traj, times, pose_fn), targets, strict=True):
             camera.target = target
-            snap = traj.snapshot(float(t))
-            yield float(t), snap, off.render(builder.build(snap), camera)
+            yield snap.t, snap, off.render(builder.build(snap), camera)
+
+
+def posed(traj: Trajectory, times: np.ndarray,
+          pose_fn: Callable[[Snapshot], np.ndarray | None] | None) -> Iterator[Snapshot]:
+    """The snapshot at each of ``times`` (in order) with its pose (``joint_quats``; None
+    without a pose source: the rest pose). A stateful pose source
+    (:class:`render.snapshot.KeyframePoser`) is also shown every sample between them, so it
+    integrates the motion at the file's rate however sparse the times are."""
+    last = -np.inf
+    for t in np.asarray(times, float):
+        if pose_fn is not None:
+            for ts in traj.t[(traj.t > last) & (traj.t < t)]:
+                pose_fn(traj.snapshot(float(ts)))
+        last = t
+        snap = traj.snapshot(float(t))
+        if pose_fn is not None:
+            snap.joint_quats = pose_fn(snap)
+        yield snap
 
 
 def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] = (1280, 720),
@@ -261,3 +273,33 @@ def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = 
     out = Path(out)
     sheet.save(out)
     return out
+
+
+def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
+                    ids: Sequence[int] | None = None) -> list[Clip]:
+    """The characters as they are displayed, one :class:`sim.clip.Clip` each (``ids``:
+    which; default all), sampled at ``fps`` over the trajectory: the rigid body's frame and
+    the keyframe set's pose through the correspondence function, what the renderer draws.
+    The one place exports take their poses from."""
+    from render.snapshot import KeyframePoser
+
+    poser = KeyframePoser(keyframes)
+    skel = poser.skeleton
+    known = [int(i) for i in traj.ids]
+    for i in ids or []:
+        if i not in known:
+            raise UserError(f"{traj.source}: no character {i} (it has "
+                            f"{', '.join(map(str, known))})")
+    chars = list(range(len(known))) if ids is None else [known.index(i) for i in ids]
+    times = traj.frame_times(fps)
+    snaps = list(posed(traj, times, poser))
+    rest = np.broadcast_to(skel.offsets[0], (len(times), 3))
+    clips = []
+    for c in chars:
+        joints = np.stack([s.joint_quats[c] if s.joint_quats is not None
+                           else np.tile([1.0, 0.0, 0.0, 0.0], (skel.n_joints, 1))
+                           for s in snaps])
+        clips.append(Clip(f"character_{traj.ids[c]}", times - times[0],
+                          np.stack([s.r[c] for s in snaps]),
+                          np.stack([s.quat[c] for s in snaps]), rest.copy(), joints))
+    return clips

@@ -20,9 +20,12 @@ retargeted by world rotation relative to the bind pose: joint j's rotation away 
 the skeleton's frame is ``W_j(t) W_j(rest)⁻¹`` (W: the mapped node's world rotation), and its
 local rotation is that of its parent's inverse times its own, all measured in the frame of
 the node above the rig's root (an armature), so glTF rigs with other bone rolls, extra
-intermediate nodes or a turned armature give the same pose. glTF's axes are
-the skeleton's (+y up, the character facing +z). Translations and scales are ignored: the
-skeleton has fixed bone lengths and the physics moves the body.
+intermediate nodes or a turned armature give the same pose; the armature's own animation
+(root motion, as `interact export gltf` writes on its ``body`` node) is not part of it.
+glTF's axes are the skeleton's (+y up, the character facing +z). Translations and scales
+are ignored: the skeleton has fixed bone lengths and the physics moves the body.
+
+:func:`write_gltf` goes the other way: reactions as skinned glTF clips.
 
 A set includes a mapping with ``[[import]] mapping = "FILE"``; ``interact keyframes import``
 writes the clips out as an editable TOML set instead.
@@ -37,7 +40,8 @@ import numpy as np
 
 from common import rotations as rot
 from common.configfile import load_toml
-from common.errors import ConfigError
+from common.errors import ConfigError, UserError
+from sim.clip import Clip
 from sim.keyframes import (
     Animation,
     Keyframe,
@@ -47,6 +51,7 @@ from sim.keyframes import (
     _coord,
     _dim_named,
 )
+from sim.skeleton import Skeleton
 
 _COMPONENTS = {"SCALAR": 1, "VEC3": 3, "VEC4": 4}
 _DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
@@ -175,18 +180,22 @@ class _Reader:
         world = self._world(local)
         world_rest = self._world(self.rest[None])[0]
         # The character's own frame is that of the node above its top mapped joint (an
-        # armature may turn the whole rig); rotations are measured in it.
+        # armature may turn the whole rig, and its animation is root motion, which the
+        # physics supplies); rotations are measured in it, as it is at each key time.
         top = next(joint_node[n] for n in skel.names if n in joint_node)
         while self.parent[top] >= 0 and top in joint_node.values():
             top = self.parent[top]
-        frame = world_rest[top] if top not in joint_node.values() else np.array([1.0, 0, 0, 0])
+        if top in joint_node.values():
+            frame = frame_rest = np.array([1.0, 0.0, 0.0, 0.0])
+        else:
+            frame, frame_rest = world[:, top], world_rest[top]
         out = np.zeros((len(times), skel.n_joints, 4))
         offset = np.zeros_like(out)  # O_j: rotation away from rest, in the skeleton's frame
         for j, name in enumerate(skel.names):
             if name in joint_node:
                 n = joint_node[name]
-                away = rot.mul(world[:, n], rot.conj(world_rest[n]))
-                offset[:, j] = rot.mul(rot.conj(frame), rot.mul(away, frame))
+                away = rot.mul(world[:, n], rot.conj(world_rest[n]))  # F(t) O_j F(rest)^-1
+                offset[:, j] = rot.mul(rot.conj(frame), rot.mul(away, frame_rest))
             elif skel.parents[j] >= 0:
                 offset[:, j] = offset[:, skel.parents[j]]
             else:
@@ -274,3 +283,165 @@ def write_set_toml(kset: KeyframeSet, animations: list[Animation], out: str | Pa
         Path(out).write_text("\n".join(lines) + "\n")
     except OSError as exc:
         raise ConfigError(f"{out}: cannot write: {exc.strerror}") from None
+
+
+# ---------------------------------------------------------------------------------- export
+_FLOAT, _UINT16 = 5126, 5123
+_ARRAY_BUFFER = 34962
+BODY_NODE = "body"  # the rigid body's frame S_r: the skin's top joint, carrying root motion
+
+
+def node_names(skel: Skeleton, prefix: str = "") -> list[str]:
+    """The glTF node names of one exported character: its S_r node, then its joints."""
+    return [prefix + BODY_NODE] + [prefix + n for n in skel.names]
+
+
+def write_gltf(skel: Skeleton, clips: list[Clip], out: str | Path) -> Path:
+    """Clips as a glTF 2.0 file (``.glb``, or ``.gltf`` with the data embedded): per clip a
+    character (nodes ``body`` → ``pelvis`` → … , prefixed ``<clip name>:`` when there are
+    several), skinned to a box-per-bone mesh so viewers and Blender show it, and one
+    animation named like the clip: the body node's translation and rotation (S_r in the
+    world), the root joint's translation in S_r and every joint's rotation, LINEAR.
+
+    Rest (bind) pose: the skeleton's rest pose standing on the floor (S_r at the centre of
+    mass height, no rotation), every joint frame aligned with the world as in
+    :mod:`sim.skeleton`, so a joint's animated rotation is exactly its local rotation.
+    """
+    import pygltflib as g
+
+    out = Path(out)
+    if out.suffix.lower() not in (".glb", ".gltf"):
+        raise UserError(f"--out {out}: give a .glb or .gltf file")
+    blob = bytearray()
+    gltf = g.GLTF2(scene=0, scenes=[g.Scene(nodes=[])], asset=g.Asset(
+        generator="interact export gltf", version="2.0"))
+
+    def accessor(data: np.ndarray, kind: str, target: int | None = None,
+                 minmax: bool = False) -> int:
+        data = np.ascontiguousarray(data)
+        while len(blob) % 4:
+            blob.append(0)
+        gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=len(blob),
+                                             byteLength=data.nbytes, target=target))
+        blob.extend(data.tobytes())
+        ctype = _UINT16 if data.dtype == np.uint16 else _FLOAT
+        rows = data.reshape(len(data), -1)
+        acc = g.Accessor(bufferView=len(gltf.bufferViews) - 1, componentType=ctype,
+                         count=len(data), type=kind)
+        if minmax:
+            acc.min, acc.max = rows.min(0).tolist(), rows.max(0).tolist()
+        gltf.accessors.append(acc)
+        return len(gltf.accessors) - 1
+
+    several = len(clips) > 1
+    rest = skel.rest_positions() + [0.0, skel.com_height, 0.0]  # world, standing
+    for clip in clips:
+        prefix = f"{clip.name}:" if several else ""
+        first = len(gltf.nodes)
+        names = node_names(skel, prefix)
+        gltf.nodes.append(g.Node(name=names[0], translation=[0.0, skel.com_height, 0.0]))
+        for j in range(skel.n_joints):
+            gltf.nodes.append(g.Node(name=names[j + 1],
+                                     translation=[float(v) for v in skel.offsets[j]]))
+            parent = first + (0 if skel.parents[j] < 0 else int(skel.parents[j]) + 1)
+            gltf.nodes[parent].children.append(len(gltf.nodes) - 1)
+        joints = list(range(first, first + skel.n_joints + 1))
+        bind = np.tile(np.eye(4, dtype=np.float32), (len(joints), 1, 1))
+        bind[0, :3, 3] = -np.array([0.0, skel.com_height, 0.0])
+        bind[1:, :3, 3] = -rest
+        ibm = accessor(np.ascontiguousarray(bind.transpose(0, 2, 1)), "MAT4")  # column-major
+        gltf.skins.append(g.Skin(name=prefix + "skeleton", joints=joints, skeleton=first,
+                                 inverseBindMatrices=ibm))
+        pos, nrm, jnt = _bone_boxes(skel, rest)
+        prim = g.Primitive(attributes=g.Attributes(
+            POSITION=accessor(pos, "VEC3", _ARRAY_BUFFER, minmax=True),
+            NORMAL=accessor(nrm, "VEC3", _ARRAY_BUFFER),
+            JOINTS_0=accessor(jnt, "VEC4", _ARRAY_BUFFER),
+            WEIGHTS_0=accessor(np.tile(np.float32([1, 0, 0, 0]), (len(pos), 1)), "VEC4",
+                               _ARRAY_BUFFER)))
+        gltf.meshes.append(g.Mesh(name=prefix + "body_mesh", primitives=[prim]))
+        gltf.nodes.append(g.Node(name=prefix + "mesh", mesh=len(gltf.meshes) - 1,
+                                 skin=len(gltf.skins) - 1))
+        gltf.scenes[0].nodes += [first, len(gltf.nodes) - 1]
+        gltf.animations.append(_animation(g, clip, first, skel, accessor))
+    gltf.buffers.append(g.Buffer(byteLength=len(blob)))
+    gltf.set_binary_blob(bytes(blob))
+    if out.suffix.lower() == ".gltf":
+        gltf.convert_buffers(g.BufferFormat.DATAURI)
+    try:
+        gltf.save(str(out))
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot write: {exc.strerror or exc}") from None
+    return out
+
+
+def _animation(g, clip: Clip, first: int, skel: Skeleton, accessor) -> object:
+    """One glTF animation: the body's translation and rotation, the root's translation,
+    every joint's rotation, all on the clip's frame times."""
+    time = accessor(clip.t.astype(np.float32)[:, None], "SCALAR", minmax=True)
+    channels, samplers = [], []
+
+    def track(node: int, path: str, values: np.ndarray, kind: str) -> None:
+        samplers.append(g.AnimationSampler(input=time, output=accessor(
+            values.astype(np.float32), kind), interpolation="LINEAR"))
+        channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
+                                           target=g.AnimationChannelTarget(node=node,
+                                                                           path=path)))
+
+    xyzw = [1, 2, 3, 0]
+    track(first, "translation", clip.r, "VEC3")
+    track(first, "rotation", rot.normalize(clip.quat)[:, xyzw], "VEC4")
+    track(first + 1, "translation", clip.root, "VEC3")
+    for j in range(skel.n_joints):
+        track(first + 1 + j, "rotation", rot.normalize(clip.joints[:, j])[:, xyzw], "VEC4")
+    return g.Animation(name=clip.name, channels=channels, samplers=samplers)
+
+
+def _bone_boxes(skel: Skeleton, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray]:
+    """A box along every bone (skinned to the parent joint, which turns it) and a cube on
+    every end joint (hands, feet, head): positions (V, 3) in the bind pose, flat normals,
+    joint indices (V, 4) into the skin's joints (0 is the body node). Non-indexed triangles,
+    36 vertices a box."""
+    boxes = []  # (origin, axes (3, 3) as rows: u, v, along; extents (3,), skin joint)
+    ends = set(range(skel.n_joints)) - {int(p) for p in skel.parents if p >= 0}
+    for p, j in skel.bones():
+        d = rest[j] - rest[p]
+        length = float(np.linalg.norm(d))
+        if length < 1e-6:
+            continue
+        w = d / length
+        helper = np.array([1.0, 0.0, 0.0]) if abs(w[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        u = np.cross(helper, w)
+        u /= np.linalg.norm(u)
+        boxes.append((rest[p], np.stack([u, np.cross(w, u), w]),
+                      np.array([skel.radius[j], skel.radius[j], length]), p + 1, True))
+    for j in sorted(ends):
+        half = 1.3 * skel.radius[j]
+        boxes.append((rest[j], np.eye(3), np.full(3, half), j + 1, False))
+    pos, nrm, jnt = [], [], []
+    for origin, axes, ext, joint, from_origin in boxes:
+        for axis in range(3):
+            for side in (-1.0, 1.0):
+                a, b = [k for k in range(3) if k != axis]
+                quad = []
+                for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                    c = np.zeros(3)
+                    c[axis], c[a], c[b] = side, sa, sb
+                    if from_origin:  # along the bone: from the joint (0) to the child (1)
+                        c[2] = (c[2] + 1.0) / 2.0
+                        c[:2] *= ext[:2]
+                        c[2] *= ext[2]
+                    else:
+                        c *= ext
+                    quad.append(origin + c @ axes)
+                normal = np.zeros(3)
+                normal[axis] = side
+                normal = normal @ axes
+                tri = [quad[0], quad[1], quad[2], quad[0], quad[2], quad[3]]
+                if np.dot(np.cross(tri[1] - tri[0], tri[2] - tri[0]), normal) < 0:
+                    tri = tri[::-1]  # counter-clockwise seen from outside
+                pos += tri
+                nrm += [normal] * 6
+                jnt += [[joint, 0, 0, 0]] * 6
+    return (np.array(pos, np.float32), np.array(nrm, np.float32), np.array(jnt, np.uint16))
