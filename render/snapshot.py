@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from common import rotations as rot
+from common.errors import UserError
 from render import scene as S
 from render.character import CharacterModel
 from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
@@ -75,6 +76,18 @@ class Snapshot:
     def char_ids(self) -> np.ndarray:
         return np.arange(self.n) if self.ids is None else np.asarray(self.ids)
 
+    def take(self, rows: slice) -> Snapshot:
+        """The snapshot of some of its characters (what a pose source of those needs: the
+        rigid-body state, states, behaviours, ids)."""
+        def cut(v):
+            return None if v is None else v[rows]
+
+        return Snapshot(t=self.t, r=self.r[rows], quat=self.quat[rows], ids=cut(self.ids),
+                        rdot=cut(self.rdot), theta=cut(self.theta),
+                        joint_quats=cut(self.joint_quats), state=cut(self.state),
+                        behavior=cut(self.behavior), force=cut(self.force),
+                        point=cut(self.point))
+
     def acting(self) -> np.ndarray:
         """(N,) bool: characters with an external force on them now."""
         if self.force is None:
@@ -128,13 +141,39 @@ class KeyframePoser:
         return q
 
 
+class SplitPoser:
+    """Several keyframe sets side by side: the snapshot's characters split into equal
+    consecutive groups, group k posed by ``posers[k]`` (``interact render --compare``). The
+    sets must share one skeleton, since one character model draws them all."""
+
+    def __init__(self, posers: list[KeyframePoser]) -> None:
+        first = posers[0].skeleton
+        for p in posers[1:]:
+            s = p.skeleton
+            if s.names != first.names or not np.allclose(s.offsets, first.offsets):
+                raise UserError(f"{p.space.kset.path} uses the skeleton {s.source}, "
+                                f"{posers[0].space.kset.path} {first.source}: sets compared "
+                                "side by side must share one skeleton")
+        self.posers = posers
+
+    @property
+    def skeleton(self) -> Skeleton:
+        return self.posers[0].skeleton
+
+    def __call__(self, snap: Snapshot) -> np.ndarray | None:
+        n = snap.n // len(self.posers)
+        poses = [p(snap.take(slice(k * n, (k + 1) * n))) for k, p in enumerate(self.posers)]
+        return None if any(q is None for q in poses) else np.concatenate(poses)
+
+
 class SceneBuilder:
     """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
 
     def __init__(self, skeleton: Skeleton | None = None,
                  pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> None:
         if skeleton is None:
-            skeleton = pose_fn.skeleton if isinstance(pose_fn, KeyframePoser) else load_skeleton()
+            skeleton = (pose_fn.skeleton if isinstance(pose_fn, KeyframePoser | SplitPoser)
+                        else load_skeleton())
         self.skeleton = skeleton
         self.model = CharacterModel(self.skeleton)
         self.pose_fn = pose_fn

@@ -23,6 +23,7 @@ from sim.state import CharacterState
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 BODY_HEIGHT = 1.5  # m, for framing the camera around characters
+COMPARE_GAP = 1.8  # m between characters compared side by side
 
 
 @dataclass
@@ -41,6 +42,7 @@ class Trajectory:
     state: np.ndarray
     behavior: np.ndarray
     source: str = ""
+    notes: tuple[str, ...] = ()  # HUD lines of every frame (what a comparison shows)
 
     @property
     def duration(self) -> float:
@@ -121,13 +123,33 @@ class Trajectory:
         return Snapshot(t=t, r=r, quat=q, ids=self.ids, rdot=self.rdot[i], theta=self.theta[i],
                         state=list(self.state[i]),
                         behavior=list(self.behavior[i]), force=self.force[i],
-                        point=self.point[i])
+                        point=self.point[i], status=list(self.notes))
 
     def frame_times(self, fps: float, speed: float = 1.0) -> np.ndarray:
         """Frame times at ``fps`` of output video (``speed`` < 1: slow motion); the first
         frame is the first sample, the last is within one frame of the end."""
         count = int(math.floor(self.duration / speed * fps + 1e-9)) + 1
         return self.t[0] + np.arange(count) * (speed / fps)
+
+
+def side_by_side(traj: Trajectory, copies: int, camera: Camera, gap: float = COMPARE_GAP,
+                 notes: Sequence[str] = ()) -> Trajectory:
+    """``copies`` of every character doing exactly the same rigid-body motion, spread
+    ``gap`` metres apart across the camera's view (copy k of character i is character
+    k * N + i), for posing each copy with another keyframe set
+    (:class:`render.snapshot.SplitPoser`)."""
+    az = camera.azimuth
+    right = np.array([math.cos(az), 0.0, -math.sin(az)])  # the screen's x in the world
+    shifts = (np.arange(copies) - (copies - 1) / 2) * gap
+
+    def stack(a: np.ndarray, moved: bool = False) -> np.ndarray:
+        return np.concatenate([a + k * right if moved else a for k in shifts], axis=1)
+
+    n = len(traj.ids)
+    return Trajectory(traj.t, np.arange(copies * n), stack(traj.r, True), stack(traj.quat),
+                      stack(traj.rdot), stack(traj.theta), stack(traj.force),
+                      stack(traj.point, True), stack(traj.state), stack(traj.behavior),
+                      traj.source, tuple(notes))
 
 
 def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarray:

@@ -36,6 +36,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
     p.add_argument("--keyframes", metavar="FILE", help="keyframe set TOML for the pose "
                    "(default: configs/keyframes/paper.toml)")
+    p.add_argument("--compare", metavar="B.toml", help="also pose the same rigid-body "
+                   "motion with this keyframe set, side by side (left: --keyframes, right: "
+                   "this)")
     p.add_argument("--rest-pose", action="store_true",
                    help="draw the rigid body in the skeleton's rest pose, without keyframes")
     p.set_defaults(func=run)
@@ -45,8 +48,9 @@ def run(args: argparse.Namespace) -> int:
     from interact.trajectories import load_trajectory
     from render.camera import parse_camera
     from render.offscreen import parse_size
-    from render.snapshot import KeyframePoser
-    from render.trajectory import contact_sheet, render_trajectory
+    from render.snapshot import KeyframePoser, SplitPoser
+    from render.trajectory import contact_sheet, render_trajectory, side_by_side
+    from sim.keyframes import resolve_set
 
     size = parse_size(args.size)
     if not 1.0 <= args.fps <= 240.0:
@@ -57,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--speed {args.speed:g}: must be between 0.01 and 100")
     camera = parse_camera(args.camera)
     traj = load_trajectory(args.file)
+    if args.compare and args.rest_pose:
+        raise UserError("--compare poses both sets; it does not go with --rest-pose")
     out = Path(args.out) if args.out else Path(args.file).with_suffix(".mp4")
     start = time.perf_counter()
     tty = sys.stderr.isatty()
@@ -65,16 +71,27 @@ def run(args: argparse.Namespace) -> int:
         if tty and (done % 30 == 0 or done == total):
             print(f"\rrendering frame {done}/{total}", end="", file=sys.stderr, flush=True)
 
-    def poser() -> KeyframePoser | None:
-        return None if args.rest_pose else KeyframePoser(args.keyframes)
+    if args.compare:
+        a, b = (resolve_set(f) for f in (args.keyframes, args.compare))
+        traj = side_by_side(traj, 2, camera, notes=[f"left:  {Path(a).name}",
+                                                    f"right: {Path(b).name}"])
+
+    def poser() -> KeyframePoser | SplitPoser | None:
+        if args.rest_pose:
+            return None
+        if args.compare:
+            return SplitPoser([KeyframePoser(args.keyframes), KeyframePoser(args.compare)])
+        return KeyframePoser(args.keyframes)
 
     n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
                           pose_fn=poser(), samples=args.samples, progress=progress)
     if tty:
         print(file=sys.stderr)
     elapsed = time.perf_counter() - start
+    shown = f"{len(traj.ids) // 2} character(s), two sets" if args.compare else \
+        f"{len(traj.ids)} character(s)"
     print(f"wrote {n} frames ({size[0]}x{size[1]}, {args.fps:g} fps, {traj.duration:g} s of "
-          f"{len(traj.ids)} character(s)) to {out} in {elapsed:.1f} s")
+          f"{shown}) to {out} in {elapsed:.1f} s")
     if args.sheet:
         sheet = contact_sheet(traj, args.sheet, camera=parse_camera(args.camera),
                               pose_fn=poser())
