@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
+from common.files import MiB, read_bounded
 
 CONFIG_DIR = Path(str(resources.files("configs")))
 """The shipped default configs: ``configs/`` of the repository, installed as package data."""
@@ -40,15 +41,18 @@ def resolve_config(path: str | Path | None, default: str) -> Path:
     return p
 
 
+MAX_CONFIG_BYTES = 16 * MiB  # the largest shipped config (a keyframe set) is ~20 kB
+
+
 def load_toml(path: str | Path) -> Section:
-    """Parse a TOML file into a root :class:`Section`; syntax errors name the file and line."""
+    """Parse a TOML file into a root :class:`Section`; syntax errors name the file and line.
+    At most :data:`MAX_CONFIG_BYTES` are read (``file=/dev/zero`` is an error, not a hang)."""
     p = Path(path)
     try:
-        with p.open("rb") as f:
-            data = tomllib.load(f)
+        data = tomllib.loads(read_bounded(p, MAX_CONFIG_BYTES).decode("utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{p}: config file not found") from None
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror}") from None

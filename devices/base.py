@@ -22,6 +22,7 @@ reported.
 from __future__ import annotations
 
 import collections
+import math
 import threading
 from collections.abc import Iterator, Sequence
 from dataclasses import asdict, dataclass, field
@@ -30,6 +31,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from common.configfile import parse_bool
+from common.numbers import parse_float
 from devices.calibration import Calibration
 from devices.clock import WALL_CLOCK, Clock
 from devices.errors import DeviceError, DeviceOptionError, Disconnected
@@ -58,11 +60,16 @@ class Option:
             elif self.type is int:
                 if isinstance(value, bool) or (not isinstance(value, int | str)):
                     raise ValueError
+                if isinstance(value, str) and "_" in value:  # int("1_0", 0) is 10
+                    raise ValueError
                 value = int(value, 0) if isinstance(value, str) else value
             elif self.type is float:
                 if isinstance(value, bool):
                     raise ValueError
-                value = float(value)
+                value = parse_float(value) if isinstance(value, str) else float(value)
+                if not math.isfinite(value):
+                    raise DeviceOptionError(f"{where}: option {self.name}={value!r}: must be "
+                                            "finite")
             else:
                 value = str(value)
         except ValueError:

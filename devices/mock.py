@@ -30,6 +30,7 @@ import numpy as np
 from common.configfile import load_toml
 from common.impacts import NAMES as PRESET_NAMES
 from common.impacts import ImpactPresets, read_impact_presets
+from common.numbers import parse_float
 from devices.base import Device, DeviceSpec, Option
 from devices.errors import DeviceOptionError
 from devices.samples import Sample
@@ -73,7 +74,7 @@ class Impact:
 
 def _vector(text: str, n: int, where: str, key: str) -> np.ndarray:
     try:
-        vals = [float(v) for v in str(text).split(",")]
+        vals = [parse_float(v) for v in str(text).split(",")]
     except ValueError:
         vals = []
     if len(vals) != n or not all(math.isfinite(v) for v in vals):

@@ -242,8 +242,15 @@ def _read_spec(sec: Section) -> dict[str, Any]:
     for f in fields(DeviceSpec):
         if not sec.has(f.name):
             continue
-        if f.name in ("force_range", "torque_range", "workspace_min", "workspace_max"):
+        if f.name in ("force_range", "torque_range"):
+            out[f.name] = sec.vector(f.name, 3)
+            if min(out[f.name]) <= 0:  # a magnitude: <= 0 would make every sample invalid
+                raise sec.error(f.name, "each axis's range must be > 0")
+        elif f.name in ("workspace_min", "workspace_max"):
             out[f.name] = sec.vector(f.name, 3)
         else:
             out[f.name] = sec.float(f.name, min=0.0)
+    lo, hi = out.get("workspace_min"), out.get("workspace_max")
+    if lo is not None and hi is not None and any(a >= b for a, b in zip(lo, hi, strict=True)):
+        raise sec.error("workspace_max", "must exceed workspace_min on every axis")
     return out

@@ -2,13 +2,16 @@
 vanished port turned into :class:`devices.errors.Disconnected` (the device base reconnects).
 
 ``/dev/ttyUSB0``, ``COM3``, a pty path, ``loop://``, ``socket://host:port``, ``spy://...``:
-everything goes through ``serial.serial_for_url``, so drivers never special-case a port.
+everything goes through ``serial.serial_for_url``, so drivers never special-case a port. Only
+the URL handlers that reach a device are allowed (:data:`URL_HANDLERS`): a device URL comes
+from a config file, and pyserial's others can write files (``spy://?file=``) or pick classes.
 """
 
 from __future__ import annotations
 
 import errno
 import os
+import urllib.parse
 
 import serial
 
@@ -16,9 +19,32 @@ from devices.errors import (
     PERMISSION_HINT,
     DeviceError,
     DeviceNotFound,
+    DeviceOptionError,
     DevicePermissionError,
     Disconnected,
 )
+
+URL_HANDLERS = ("loop", "socket", "rfc2217", "hwgrep", "spy")
+"""pyserial URL schemes a port may use: a loopback, a TCP or RFC 2217 serial server, a port
+found by USB id, and the traffic logger (to stderr only: ``spy://`` without ``file=``)."""
+
+
+def check_port_url(port: str, owner: str) -> None:
+    """Refuse a pyserial URL that is not a way to reach a serial device."""
+    scheme, sep, rest = port.partition("://")
+    if not sep or "/" in scheme:  # a path (/dev/ttyUSB0, COM3, a pty link)
+        return
+    if scheme.lower() not in URL_HANDLERS:
+        raise DeviceOptionError(f"{owner}: port {port!r}: pyserial URL {scheme}:// is not "
+                                f"allowed for a device (allowed: "
+                                f"{', '.join(h + '://' for h in URL_HANDLERS)}, or a path)")
+    if scheme.lower() != "spy":
+        return
+    inner, _, query = rest.partition("?")
+    if "file" in urllib.parse.parse_qs(query, keep_blank_values=True):  # as pyserial reads it
+        raise DeviceOptionError(f"{owner}: port {port!r}: spy:// may log to stderr only (a "
+                                "device URL must not write files); drop file=")
+    check_port_url(inner, owner)  # what spy wraps must be allowed too
 
 
 class SerialTransport:
@@ -26,10 +52,11 @@ class SerialTransport:
 
     def __init__(self, port: str, baudrate: int, *, timeout: float = 0.05,
                  owner: str = "") -> None:
+        self.owner = owner or port
+        check_port_url(port, self.owner)
         self.port = port
         self.baudrate = baudrate
         self.timeout = timeout
-        self.owner = owner or port
         self.ser: serial.SerialBase | None = None
 
     def open(self) -> None:

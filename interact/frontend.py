@@ -88,14 +88,12 @@ def render_snapshot(s: Snapshot, labels: dict[int, str] | None = None,
                           status=status_lines(s, labels) + (hint or []))
 
 
-def _pose_fn() -> Any:
-    """The keyframe poser if the default keyframe set loads, else the rest pose (None)."""
-    try:
-        from render.snapshot import KeyframePoser
+def keyframe_poser(keyframes: str | None = None) -> Any:
+    """The pose source of the window and the live video: the keyframe set ``keyframes``
+    (default: the shipped one); a set that does not load is a one-line error."""
+    from render.snapshot import KeyframePoser
 
-        return KeyframePoser()
-    except Exception:  # noqa: BLE001 - a missing or broken set: draw the rest pose
-        return None
+    return KeyframePoser(keyframes)
 
 
 def with_window_devices(opts: SessionOptions, impacts_url: str = IMPACTS_URL) -> SessionOptions:
@@ -121,7 +119,8 @@ class LiveView:
 
     def __init__(self, proc: SessionProcess, size: tuple[int, int] = (1280, 720),
                  title: str = "interact run", hint: list[str] | None = None,
-                 visible: bool = True) -> None:
+                 visible: bool = True, pose_fn: Any = None) -> None:
+        """``pose_fn``: a :func:`keyframe_poser` (default: the shipped keyframe set)."""
         from devices.drivers.mouse import PokeFeed
         from render.mouse import Poker
         from render.snapshot import SceneBuilder
@@ -135,8 +134,8 @@ class LiveView:
         feeds = sorted(proc.feeds)
         self.local = PokeFeed()  # pokes nobody routes (no mouse device) are drained, dropped
         poker = Poker((PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local).send)
-        self.win = Window(size, title=title, builder=SceneBuilder(pose_fn=_pose_fn()),
-                          poker=poker, visible=visible)
+        builder = SceneBuilder(pose_fn=pose_fn or keyframe_poser())
+        self.win = Window(size, title=title, builder=builder, poker=poker, visible=visible)
         self.last: Snapshot | None = None
         self.slow = False
         self.frames = 0
@@ -189,15 +188,17 @@ class LiveView:
 
 
 def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact run",
-                 hint: list[str] | None = None) -> SessionResult | None:
+                 hint: list[str] | None = None, keyframes: str | None = None
+                 ) -> SessionResult | None:
     """The session in a child process, the window here; returns when either ends.
     ``live``: add the window's devices (the mouse, the impacts key); not for replays, which
-    replay what was recorded."""
+    replay what was recorded. ``keyframes``: the keyframe set that poses the characters."""
     if live:
         opts = with_window_devices(opts)
+    poser = keyframe_poser(keyframes)  # a bad set is refused before the session starts
     proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
     try:
-        with LiveView(proc, title=title, hint=hint) as view:
+        with LiveView(proc, title=title, hint=hint, pose_fn=poser) as view:
             view.run()
     finally:
         result = proc.stop()  # also on Ctrl-C here: the child closes its recording
@@ -205,22 +206,25 @@ def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact
     return _checked(proc, result)
 
 
-def run_video(opts: SessionOptions, path: str) -> SessionResult | None:
-    """The session in a child process; here, its snapshots rendered headless into ``path``."""
+def run_video(opts: SessionOptions, path: str, keyframes: str | None = None
+              ) -> SessionResult | None:
+    """The session in a child process; here, its snapshots rendered headless into ``path``
+    (posed by the keyframe set ``keyframes``)."""
     from render.live import LiveVideo
 
-    proc = SessionProcess(opts).start()
-    try:
-        with LiveVideo(path, fps=FPS, pose_fn=_pose_fn()) as video:
+    # the video first: an output that cannot be written is refused before the session runs
+    with LiveVideo(path, fps=FPS, pose_fn=keyframe_poser(keyframes)) as video:
+        proc = SessionProcess(opts).start()
+        try:
             while proc.running:
                 snap = proc.snapshot()
                 if snap is not None and video.due(snap.sim_time):
                     video.write(render_snapshot(snap))
                 else:
                     time.sleep(0.002)
-    finally:
-        result = proc.stop()
-        proc.close()
+        finally:
+            result = proc.stop()
+            proc.close()
     return _checked(proc, result)
 
 

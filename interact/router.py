@@ -74,6 +74,9 @@ class Route:
         if self.point is not None:
             return np.asarray(self.point, float)
         if self.h is not None:
+            if not 0.0 <= self.h <= ch.height:  # as --impact refuses it
+                raise ConfigError(f"route h={self.h:g}: outside the body (0 to "
+                                  f"{ch.height:g} m above the soles)")
             return surface_point(ch, self.h, math.radians(self.pos_deg))[0]
         return np.zeros(3)
 
@@ -189,7 +192,13 @@ class Router:
         self.routes = list(routes)
         r = len(self.routes)
         self.route_char = np.array([x.character for x in self.routes], dtype=np.int64)
-        self.route_point = np.array([x.body_point(ch) for x in self.routes]).reshape(r, 3)
+        points = []
+        for i, x in enumerate(self.routes):
+            try:
+                points.append(x.body_point(ch))
+            except ConfigError as exc:
+                raise ConfigError(f"device {i}: {exc}") from None
+        self.route_point = np.array(points).reshape(r, 3)
         self.route_frame = np.array([FRAMES.index(x.frame or f) for x, f in
                                      zip(self.routes, default_frames, strict=True)], np.int64)
         self.hold_s = np.array([x.hold_s for x in self.routes], float)

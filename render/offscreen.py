@@ -13,6 +13,7 @@ import moderngl
 import numpy as np
 
 from common.errors import UserError
+from common.files import cannot_write, discard, finish_partial, partial_path
 from render.camera import Camera
 from render.renderer import Renderer
 from render.scene import Scene
@@ -164,7 +165,12 @@ def save_png(path: str | Path, image: np.ndarray) -> None:
 
 
 class VideoWriter:
-    """MP4 (H.264, yuv420p) through the ffmpeg binary that imageio-ffmpeg ships."""
+    """MP4 (H.264, yuv420p) through the ffmpeg binary that imageio-ffmpeg ships.
+
+    Written to a partial sibling (common.files) and renamed on :meth:`close`, so a failed
+    render never leaves a broken video nor replaces a good one; :meth:`abort` discards it.
+    An output ffmpeg cannot write is one line (:class:`UserError`), never a broken pipe.
+    """
 
     def __init__(self, path: str | Path, size: tuple[int, int], fps: float,
                  quality: int = 20) -> None:
@@ -176,20 +182,53 @@ class VideoWriter:
         self.path = Path(path)
         if not self.path.parent.is_dir():
             raise UserError(f"{self.path}: folder {self.path.parent} does not exist")
+        if self.path.is_dir():
+            raise UserError(f"{self.path}: is a folder; give a video file name")
         self.frames = 0
+        self._tmp = partial_path(self.path)
+        try:  # can it be written at all? (ffmpeg would only fail on the first frame)
+            self._tmp.open("wb").close()
+        except OSError as exc:
+            raise cannot_write(self.path, exc) from None
         self._gen = imageio_ffmpeg.write_frames(
-            str(self.path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+            str(self._tmp), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
             quality=None, output_params=["-crf", str(quality), "-preset", "veryfast"],
             macro_block_size=1, ffmpeg_log_level="error",
         )
         self._gen.send(None)
 
     def write(self, frame: np.ndarray) -> None:
-        self._gen.send(np.ascontiguousarray(frame))
+        try:
+            self._gen.send(np.ascontiguousarray(frame))
+        except (OSError, RuntimeError, StopIteration) as exc:
+            self.abort()
+            raise self._failed(exc) from None
         self.frames += 1
 
+    def _failed(self, exc: BaseException) -> UserError:
+        first = next((ln for ln in str(exc).splitlines() if ln.strip()), type(exc).__name__)
+        return UserError(f"{self.path}: ffmpeg could not write the video ({first.strip()}); "
+                         "nothing was written there")
+
     def close(self) -> None:
-        self._gen.close()
+        """Finish the video and move it into place."""
+        if self._gen is None:
+            return
+        gen, self._gen = self._gen, None
+        try:
+            gen.close()
+        except (OSError, RuntimeError) as exc:
+            discard(self._tmp)
+            raise self._failed(exc) from None
+        finish_partial(self._tmp, self.path)
+
+    def abort(self) -> None:
+        """Stop ffmpeg and discard the partial video."""
+        gen, self._gen = self._gen, None
+        if gen is not None:
+            with contextlib.suppress(Exception):
+                gen.close()
+        discard(self._tmp)
 
     def __enter__(self) -> VideoWriter:
         return self

@@ -237,7 +237,13 @@ def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] =
     else:
         if out.exists() and not out.is_dir():
             raise UserError(f"{out}: exists and is not a folder (give DIR/ or VIDEO.mp4)")
-        out.mkdir(parents=True, exist_ok=True)
+        if out.suffix and not out.is_dir():  # x.txt: a typo, not a folder to make
+            raise UserError(f"{out}: not a video ({' '.join(VIDEO_SUFFIXES)}); for PNG frames "
+                            "give a folder (DIR/)")
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"{out}: cannot create the folder: {exc.strerror}") from None
     n = 0
     try:
         for _t, _snap, image in iter_frames(traj, size, fps, camera, speed, pose_fn,
@@ -245,13 +251,19 @@ def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] =
             if is_video:
                 writer.write(image)
             else:
-                save_png(out / f"frame_{n:05d}.png", image)
+                try:
+                    save_png(out / f"frame_{n:05d}.png", image)
+                except OSError as exc:
+                    raise UserError(f"{out}: cannot write frame {n}: {exc.strerror}") from None
             n += 1
             if progress is not None:
                 progress(n, len(times))
-    finally:
+    except BaseException:
         if is_video:
-            writer.close()
+            writer.abort()
+        raise
+    if is_video:
+        writer.close()
     return n
 
 

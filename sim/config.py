@@ -8,6 +8,7 @@ lists every setting with its default and says what it means (a test holds the tw
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -64,6 +65,10 @@ class CharacterConfig:
     def check(self, sec: Section) -> None:
         if any(i <= 0 for i in self.inertia):
             raise sec.error("inertia", "every principal moment must be > 0")
+        a, b, c = sorted(self.inertia)
+        if a + b < c:  # no rigid body has such moments; MuJoCo refuses the model
+            raise sec.error("inertia", "no rigid body has these moments: the two smaller must "
+                            "add up to at least the largest")
         if self.com_height >= self.height:
             raise sec.error("com_height", f"must be below the height ({self.height:g} m)")
         if self.trunk_bottom >= self.height:
@@ -135,6 +140,10 @@ class AIConfig:
     arrive_radius: float = setting(0.05, min=0.0, unit="m")
 
 
+OBJECT_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+"""What an ``[[objects]]`` name may be: it names a body in the world and in recordings."""
+
+
 @dataclass(frozen=True)
 class ObjectConfig:
     """An extra rigid body in the world (a box or a ball) that characters and proxies touch."""
@@ -194,8 +203,11 @@ def _object(s: Section) -> ObjectConfig:
     size = s.vector("size", 3) if shape == "box" else s.vector("size", 1)
     if any(v <= 0 for v in size):
         raise s.error("size", "every dimension must be > 0")
+    name = s.str("name")
+    if not OBJECT_NAME.fullmatch(name):
+        raise s.error("name", "must be 1 to 64 letters, digits or _ (not starting with a digit)")
     obj = ObjectConfig(
-        name=s.str("name"),
+        name=name,
         shape=shape,
         size=size,
         mass=s.float("mass", min=0.0, min_exclusive=True),

@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> dict:
     from sim.keyframes import load_keyframe_set
     from sim.skeleton import forward_kinematics
 
-    kset = load_keyframe_set(getattr(args, "set", None))
+    kset = load_keyframe_set(getattr(args, "keyframes", None))
     space = PoseSpace(kset)
     seconds = float(getattr(args, "seconds", 0.5))
     rng = np.random.default_rng(0)

@@ -7,13 +7,30 @@ lets the controller address them as contiguous slices.
 
 from __future__ import annotations
 
+import logging
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
+from common.errors import ConfigError
 from sim.config import SimConfig
+
+_mujoco_log = logging.getLogger("mujoco")
+last_warning: list[str] = [""]
+"""The text of MuJoCo's latest warning; :class:`sim.world.World` puts it in its error."""
+
+
+def _on_warning(message: str) -> None:
+    """MuJoCo's warnings go to the log, never to ``MUJOCO_LOG.TXT`` in the working
+    directory (its default); the world stops on them (sim.world.World.step)."""
+    last_warning[0] = message
+    _mujoco_log.info("%s", message)
+
+
+mujoco.set_mju_user_warning(_on_warning)
 
 # The plane geom's normal is its local z; this quaternion turns it to +y.
 _FLOOR_QUAT = "0.70710678 -0.70710678 0 0"
@@ -58,8 +75,14 @@ def character_start_positions(cfg: SimConfig, n: int) -> np.ndarray:
     return pos
 
 
+def _num(*values: float) -> str:
+    """MJCF numbers: ``repr`` keeps every float exactly."""
+    return " ".join(repr(float(v)) for v in values)
+
+
 def build_mjcf(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] = ()) -> str:
-    """The MJCF XML of the whole world; proxies come last, after the objects."""
+    """The MJCF XML of the whole world; proxies come last, after the objects. Built as an
+    element tree, so names and values from a config are attribute values, never markup."""
     ch = cfg.character
     mu = cfg.floor.friction
     contacts = cfg.world.character_contacts
@@ -67,65 +90,55 @@ def build_mjcf(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] =
     char_aff = _CHAR_BIT | _FLOOR_BIT if contacts else _FLOOR_BIT
     trunk_y = ch.trunk_center - ch.com_height
     foot_y = ch.foot_radius - ch.com_height
-    parts = [
-        '<mujoco model="interact">',
-        f'<option timestep="{cfg.world.dt!r}" gravity="0 {-cfg.world.gravity!r} 0"'
-        ' integrator="implicitfast" cone="elliptic"/>',
-        "<worldbody>",
-    ]
+    root = ET.Element("mujoco", model="interact")
+    ET.SubElement(root, "option", timestep=repr(cfg.world.dt),
+                  gravity=_num(0, -cfg.world.gravity, 0), integrator="implicitfast",
+                  cone="elliptic")
+    world = ET.SubElement(root, "worldbody")
     if cfg.world.floor:
-        parts.append(
-            f'<geom name="floor" type="plane" size="0 0 1" quat="{_FLOOR_QUAT}"'
-            f' friction="{mu!r} 0.005 0.0001" contype="{_FLOOR_BIT}"'
-            f' conaffinity="{_CHAR_BIT | _FLOOR_BIT}"/>'
-        )
-    geom_common = (
-        f'priority="1" condim="3" friction="{mu!r} 0.02 0.0001"'
-        f' contype="{char_type}" conaffinity="{char_aff}"'
-    )
+        ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 1", quat=_FLOOR_QUAT,
+                      friction=_num(mu, 0.005, 0.0001), contype=str(_FLOOR_BIT),
+                      conaffinity=str(_CHAR_BIT | _FLOOR_BIT))
+    geom_common = {"priority": "1", "condim": "3", "friction": _num(mu, 0.02, 0.0001),
+                   "contype": str(char_type), "conaffinity": str(char_aff)}
     for i, p in enumerate(character_start_positions(cfg, n_characters).tolist()):
-        parts += [
-            f'<body name="char{i}" pos="{p[0]!r} {p[1]!r} {p[2]!r}">',
-            "<freejoint/>",
-            f'<inertial pos="0 0 0" mass="{ch.mass!r}"'
-            f' diaginertia="{ch.inertia[0]!r} {ch.inertia[1]!r} {ch.inertia[2]!r}"/>',
-            f'<geom name="char{i}_trunk" type="ellipsoid" pos="0 {trunk_y!r} 0"'
-            f' size="{ch.trunk_half_width!r} {ch.trunk_half_height!r} {ch.trunk_half_depth!r}"'
-            f" {geom_common}/>",
-            f'<geom name="char{i}_feet" type="capsule" size="{ch.foot_radius!r}"'
-            f' fromto="{-ch.foot_half_width!r} {foot_y!r} 0 {ch.foot_half_width!r} {foot_y!r} 0"'
-            f" {geom_common}/>",
-            "</body>",
-        ]
+        body = ET.SubElement(world, "body", name=f"char{i}", pos=_num(*p))
+        ET.SubElement(body, "freejoint")
+        ET.SubElement(body, "inertial", pos="0 0 0", mass=repr(ch.mass),
+                      diaginertia=_num(*ch.inertia))
+        ET.SubElement(body, "geom", name=f"char{i}_trunk", type="ellipsoid",
+                      pos=_num(0, trunk_y, 0),
+                      size=_num(ch.trunk_half_width, ch.trunk_half_height, ch.trunk_half_depth),
+                      **geom_common)
+        ET.SubElement(body, "geom", name=f"char{i}_feet", type="capsule",
+                      size=repr(ch.foot_radius),
+                      fromto=_num(-ch.foot_half_width, foot_y, 0, ch.foot_half_width, foot_y, 0),
+                      **geom_common)
     for obj in cfg.objects:
-        size = " ".join(repr(v) for v in obj.size)
-        x, y, z = obj.position
-        parts += [
-            f'<body name="obj_{obj.name}" pos="{x!r} {y!r} {z!r}">',
-            "<freejoint/>",
-            f'<geom type="{obj.shape}" size="{size}" mass="{obj.mass!r}"'
-            f' friction="{obj.friction!r} 0.005 0.0001" contype="{_CHAR_BIT | _FLOOR_BIT}"'
-            f' conaffinity="{_CHAR_BIT | _FLOOR_BIT}"/>',
-            "</body>",
-        ]
+        body = ET.SubElement(world, "body", name=f"obj_{obj.name}", pos=_num(*obj.position))
+        ET.SubElement(body, "freejoint")
+        ET.SubElement(body, "geom", type=obj.shape, size=_num(*obj.size), mass=repr(obj.mass),
+                      friction=_num(obj.friction, 0.005, 0.0001),
+                      contype=str(_CHAR_BIT | _FLOOR_BIT), conaffinity=str(_CHAR_BIT | _FLOOR_BIT))
     for i, pr in enumerate(proxies):
-        x, y, z = pr.position
         aff = _CHAR_BIT | (_FLOOR_BIT if pr.collide_floor else 0)
-        parts += [
-            f'<body name="proxy{i}" pos="{x!r} {y!r} {z!r}" gravcomp="1">',
-            "<freejoint/>",
-            f'<geom name="proxy{i}" type="sphere" size="{pr.radius!r}" mass="{pr.mass!r}"'
-            f' friction="{pr.friction!r} 0.005 0.0001" contype="{_PROXY_BIT}"'
-            f' conaffinity="{aff}"/>',
-            "</body>",
-        ]
-    parts += ["</worldbody>", "</mujoco>"]
-    return "\n".join(parts)
+        body = ET.SubElement(world, "body", name=f"proxy{i}", pos=_num(*pr.position),
+                             gravcomp="1")
+        ET.SubElement(body, "freejoint")
+        ET.SubElement(body, "geom", name=f"proxy{i}", type="sphere", size=repr(pr.radius),
+                      mass=repr(pr.mass), friction=_num(pr.friction, 0.005, 0.0001),
+                      contype=str(_PROXY_BIT), conaffinity=str(aff))
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode")
 
 
 def build_model(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] = ()
                 ) -> tuple[mujoco.MjModel, ModelLayout]:
-    model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, n_characters, proxies))
+    try:
+        model = mujoco.MjModel.from_xml_string(build_mjcf(cfg, n_characters, proxies))
+    except ValueError as exc:  # what the config checks did not foresee, as one line
+        raise ConfigError(f"{cfg.source}: MuJoCo refused the world: "
+                          f"{' '.join(str(exc).split())}") from None
     char_body = np.array(
         [model.body(f"char{i}").id for i in range(n_characters)], dtype=np.int64
     )

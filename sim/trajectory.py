@@ -10,12 +10,15 @@ from typing import TextIO
 import numpy as np
 
 from common.errors import UserError
+from common.numbers import parse_floats
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 
 COLUMNS = (
     "t,id,x,y,z,vx,vy,vz,theta_x,theta_y,theta_z,dtheta_x,dtheta_y,dtheta_z,state,behavior,"
     "qw,qx,qy,qz,fx,fy,fz,px,py,pz"
 ).split(",")
+POSITION_LIMIT = 1e6  # m: a position beyond this from the origin is a broken file, not a world
+_POSITIONS = ("x", "y", "z", "px", "py", "pz")
 
 
 class TrajectoryWriter:
@@ -45,7 +48,9 @@ def _fmt(values: np.ndarray) -> str:
 
 
 def read_trajectory(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a trajectory CSV as arrays (``state``/``behavior`` as strings)."""
+    """Columns of a trajectory CSV as arrays (``state``/``behavior`` as strings). A file
+    without rows, a repeated column, a cell that is not a number, a value that is not finite
+    or a position beyond :data:`POSITION_LIMIT` is refused, naming its line."""
     p = Path(path)
     try:
         with p.open(newline="") as f:
@@ -53,6 +58,9 @@ def read_trajectory(path: str | Path) -> dict[str, np.ndarray]:
             header = next(reader, None)
             if header is None:
                 raise UserError(f"{p}: empty file, expected a trajectory CSV header")
+            twice = sorted({h for h in header if header.count(h) > 1})
+            if twice:
+                raise UserError(f"{p}: line 1: column {twice[0]!r} appears more than once")
             missing = [c for c in COLUMNS[:16] if c not in header]
             if missing:
                 raise UserError(
@@ -61,6 +69,10 @@ def read_trajectory(path: str | Path) -> dict[str, np.ndarray]:
             rows = list(reader)
     except OSError as exc:
         raise UserError(f"{p}: cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{p}: not a text file (a trajectory CSV is UTF-8 text)") from None
+    if not rows:
+        raise UserError(f"{p}: no rows after the header")
     cols: dict[str, list[str]] = {h: [] for h in header}
     for lineno, row in enumerate(rows, start=2):
         if len(row) != len(header):
@@ -73,19 +85,23 @@ def read_trajectory(path: str | Path) -> dict[str, np.ndarray]:
             out[h] = np.asarray(values)
             continue
         try:
-            out[h] = np.asarray(values, dtype=float)
-        except ValueError:
-            bad = next(i for i, v in enumerate(values) if not _is_float(v))
+            col = parse_floats(values)
+        except ValueError as exc:
+            bad = exc.args[1]
             raise UserError(
                 f"{p}: line {bad + 2}: column {h}: {values[bad]!r} is not a number"
             ) from None
+        limit = POSITION_LIMIT if h in _POSITIONS else np.inf
+        wrong = ~(np.abs(col) <= limit)  # NaN too
+        if wrong.any():
+            bad = int(np.flatnonzero(wrong)[0])
+            what = "is not finite" if not np.isfinite(col[bad]) else \
+                f"is beyond {POSITION_LIMIT:g} m from the origin"
+            raise UserError(f"{p}: line {bad + 2}: column {h}: {values[bad]!r} {what}")
+        out[h] = col
+    if not (out["id"] == np.round(out["id"])).all() or (out["id"] < 0).any():
+        bad = int(np.flatnonzero((out["id"] != np.round(out["id"])) | (out["id"] < 0))[0])
+        raise UserError(f"{p}: line {bad + 2}: column id: {cols['id'][bad]!r} is not a "
+                        "character number")
     out["id"] = out["id"].astype(np.int64)
     return out
-
-
-def _is_float(v: str) -> bool:
-    try:
-        float(v)
-    except ValueError:
-        return False
-    return True

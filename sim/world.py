@@ -11,6 +11,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from common.errors import UserError
+from sim import model as _model
 from sim.ai import CharacterAI
 from sim.config import SimConfig
 from sim.controller import Controller, Kinematics
@@ -20,6 +22,14 @@ from sim.state import UPRIGHT, CharacterState, rigid_body_angles
 
 CONTACT_TOLERANCE = 0.03  # m: soles this close to the floor count as standing on it
 _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
+# MuJoCo warnings whose ``lastinfo`` is the index of the DOF that went bad
+_DOF_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                 mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+class UnstableSimulation(UserError):
+    """MuJoCo warned during a step (a huge force, a full contact buffer): it would have reset
+    the world or dropped contacts, so the world refuses to go on instead."""
 
 
 class World:
@@ -51,7 +61,9 @@ class World:
         self.applied_force = np.zeros((n, 3))
         self.applied_point = np.zeros((n, 3))
         self._friction_on = np.ones(n, dtype=bool)
+        self._warnings = self.data.warning.number  # a view: MuJoCo's warning counters
         mujoco.mj_forward(self.model, self.data)
+        self._check_warnings(0.0)
         self._kin = self._read_kinematics()
         if self.controller is not None:
             self._set_friction(self.controller.state != UPRIGHT)
@@ -112,7 +124,39 @@ class World:
         self._xfrc[:, :3] = force
         self._xfrc[:, 3:] = torque
         mujoco.mj_step(self.model, self.data)
+        if self._warnings.any():
+            self._check_warnings(t)
         self._kin = self._read_kinematics()
+
+    def _check_warnings(self, t: float) -> None:
+        """Raise :class:`UnstableSimulation` if MuJoCo warned: naming the time, the body
+        (character, object or proxy) and the force on it. MuJoCo has by then reset the data
+        of an unstable world; nothing after this step would be true."""
+        counts = self._warnings
+        if not counts.any():
+            return
+        kind = int(np.flatnonzero(counts)[0])
+        text = _model.last_warning[0].split(" Time =")[0].rstrip(". ")
+        where = "the world"
+        if kind in [int(k) for k in _DOF_WARNINGS]:
+            body = int(self.model.dof_bodyid[int(self.data.warning.lastinfo[kind])])
+            where = self._body_label(body)
+        raise UnstableSimulation(f"t = {t:.3f} s: {where}: MuJoCo: {text}; stopped "
+                                 "instead of resetting the world")
+
+    def _body_label(self, body: int) -> str:
+        """``character I (external force F N)``, ``object NAME`` or ``proxy H``."""
+        lay = self.layout
+        hit = np.flatnonzero(lay.char_body == body)
+        if len(hit):
+            i = int(hit[0])
+            f = float(np.linalg.norm(self.applied_force[i]))
+            return f"character {i}" + (f" (external force {f:.3g} N)" if f else "")
+        hit = np.flatnonzero(lay.object_body == body)
+        if len(hit):
+            return f"object {self.cfg.objects[int(hit[0])].name}"
+        hit = np.flatnonzero(lay.proxy_body == body)
+        return f"proxy {int(hit[0])}" if len(hit) else f"body {body}"
 
     def run(self, seconds: float) -> None:
         for _ in range(int(round(seconds / self.dt))):

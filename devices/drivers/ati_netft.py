@@ -6,9 +6,10 @@ streaming with count 0 = endless, 0x0000 stop, 0x0042 software bias); each recor
 BE ``u32 rdt_sequence, u32 ft_sequence, u32 status, 6 x i32 counts``. Counts per force and
 torque come from the device's configuration (``counts_per_force``/``counts_per_torque``,
 1,000,000 by default as on many Net F/T calibrations). A non-zero status makes the sample
-invalid; rdt_sequence gaps count as ``lost``; a datagram that is not whole records counts as
-a resync. No datagram for ``timeout`` seconds while streaming is a disconnect; reconnecting
-re-sends the start request.
+invalid; rdt_sequence gaps count as ``lost``; a sequence that steps back or repeats (the
+device restarted) and a datagram that is not whole records count as a resync. No datagram
+for ``timeout`` seconds while streaming is a disconnect; reconnecting re-sends the start
+request.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ class ATINetFTDevice(Device):
             self.address = (host, int(port) if port else DEFAULT_PORT)
         except ValueError:
             raise DeviceOptionError(f"{self.url}: port {port!r} is not a number") from None
+        if not 1 <= self.address[1] <= 65535:
+            raise DeviceOptionError(f"{self.url}: port {port}: must be 1 to 65535")
         o = self.options
         self._per_count = np.array([1 / o["counts_per_force"]] * 3 +
                                    [1 / o["counts_per_torque"]] * 3)
@@ -140,7 +143,12 @@ class ATINetFTDevice(Device):
         seq = rec["rdt_sequence"].astype(np.int64)
         prev = self._last_seq
         full = seq if prev is None else np.concatenate(([prev], seq))
-        self.counters.lost += int(((np.diff(full) - 1) % (1 << 32)).sum())
+        # records skipped (mod 2^32, the counter wraps); a step back or a repeat (the device
+        # restarted its counter, or the network reordered) is a resync, never ~2^32 lost
+        skipped = (np.diff(full) - 1) % (1 << 32)
+        back = skipped >= (1 << 31)
+        self.counters.lost += int(skipped[~back].sum())
+        self.counters.resyncs += int(back.sum())
         self._last_seq = int(seq[-1])
         status = rec["status"]
         valid = status == 0

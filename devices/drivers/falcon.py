@@ -41,6 +41,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from common.files import MiB, read_bounded
 from devices import usbio
 from devices.base import Device, DeviceSpec, Option
 from devices.drivers import falcon_kinematics as kin
@@ -51,6 +52,7 @@ VID, PID = 0x0403, 0xCB48
 EP_OUT, EP_IN = 0x02, 0x81
 CENTER = np.array([0.0, 0.0, 0.11])
 CHUNK = 62
+MAX_FIRMWARE_BYTES = MiB  # Novint's firmware images are ~10 kB
 LEDS = {"green": 0x2, "blue": 0x4, "red": 0x8}
 HOMING_BIT = 0x1
 ALL_HOMED = 0x7
@@ -228,7 +230,7 @@ class FalconDevice(Device):
                                 "?firmware=PATH (your copy of Novint's firmware file, e.g. "
                                 "test_firmware.bin from the Novint SDK; interact does not ship it)")
         try:
-            image = Path(path).read_bytes()
+            image = read_bounded(path, MAX_FIRMWARE_BYTES)
         except OSError as exc:
             raise FirmwareError(f"{self.url}: firmware file {path}: {exc.strerror}") from None
         if not image:

@@ -93,6 +93,10 @@ class Emulator:
 
     def __init__(self, *, rate_hz: float = 1000.0, faults: Faults | None = None,
                  seed: int = 0, auto_stream: bool = True) -> None:
+        if not (isinstance(rate_hz, int | float) and math.isfinite(rate_hz)
+                and 0 < rate_hz <= 100_000):
+            raise ValueError(f"rate {rate_hz!r}: must be a number of frames per second, "
+                             "> 0 and <= 100000")
         self.rate_hz = rate_hz
         # False: the handshake runs as on the device but frames are only sent by write_raw
         self.auto_stream = auto_stream
@@ -219,8 +223,26 @@ class Emulator:
                 0.05 * math.cos(t), 0.02 * math.sin(2 * t))
 
 
+def is_pty_link(path: str) -> bool:
+    """Whether ``path`` is a symlink to a pseudo-terminal: an emulator's link (maybe left by
+    one that was killed), the only thing an emulator may replace or remove."""
+    try:
+        return os.path.islink(path) and os.readlink(path).startswith("/dev/pts/")
+    except OSError:
+        return False
+
+
+def check_link_path(path: str) -> None:
+    """Refuse a ``--link`` path that exists and is not an emulator's pty link (a file, a
+    folder, another link): the emulator would replace it, then delete it on exit."""
+    if os.path.lexists(path) and not is_pty_link(path):
+        raise ValueError(f"--link {path}: exists and is not an emulator's pty link; refusing "
+                         "to replace it (choose a new path)")
+
+
 class PtyEmulator(Emulator):
-    """A device on the far end of a pseudo-terminal, reachable at :attr:`port` (a symlink)."""
+    """A device on the far end of a pseudo-terminal, reachable at :attr:`port` (a symlink).
+    The link replaces nothing but an earlier emulator's link (:func:`check_link_path`)."""
 
     def __init__(self, link: str | None = None, **kw) -> None:
         super().__init__(**kw)
@@ -228,6 +250,7 @@ class PtyEmulator(Emulator):
             self._tmpdir = tempfile.mkdtemp(prefix="interact-emu-")
             link = os.path.join(self._tmpdir, f"tty{self.name or 'EMU'}")
         else:
+            check_link_path(link)
             self._tmpdir = None
         self.port = link
         self._master: int | None = None
@@ -243,20 +266,28 @@ class PtyEmulator(Emulator):
         tty.setraw(slave)  # no echo, no line discipline: bytes pass through unchanged
         os.set_blocking(master, False)
         self._master, self._slave = master, slave
-        tmp = self.port + ".new"
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
-        os.symlink(os.ttyname(slave), tmp)
+        check_link_path(self.port)
+        while True:  # a fresh name beside it (symlink never overwrites), then renamed over
+            tmp = f"{self.port}.{os.getpid()}-{random.getrandbits(32):08x}.new"
+            try:
+                os.symlink(os.ttyname(slave), tmp)
+                break
+            except FileExistsError:
+                continue
         os.replace(tmp, self.port)
 
     def _open(self) -> None:
         self._make_pty()
         self.on_boot()
 
+    def _remove_link(self) -> None:
+        """Remove our link (nothing else, should something have replaced it meanwhile)."""
+        if is_pty_link(self.port):
+            os.unlink(self.port)
+
     def _close(self) -> None:
         self._close_pty()
-        if os.path.lexists(self.port):
-            os.unlink(self.port)
+        self._remove_link()
         if self._tmpdir:
             try:
                 os.rmdir(self._tmpdir)
@@ -275,8 +306,7 @@ class PtyEmulator(Emulator):
         fail and the port no longer opens until :meth:`restart`."""
         self._hung_up.set()
         self._close_pty()
-        if os.path.lexists(self.port):
-            os.unlink(self.port)
+        self._remove_link()
         self.streaming = False
         self.injected["hangup"] += 1
 
@@ -398,6 +428,8 @@ class UdpEmulator(Emulator):
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, **kw) -> None:
+        if not (isinstance(port, int) and 0 <= port <= 65535):
+            raise ValueError(f"port {port!r}: must be 0 to 65535 (0: any free port)")
         super().__init__(**kw)
         self.host = host
         self._port = port

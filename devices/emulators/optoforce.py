@@ -23,6 +23,8 @@ class OptoForceEmulator(PtyEmulator):
     def __init__(self, link: str | None = None, *, axes: int = 3,
                  counts_per_n: float = 100.0, counts_per_nm: float = 1000.0,
                  stream_at_boot: bool = True, **kw) -> None:
+        if axes not in FRAME_LENS:
+            raise ValueError(f"axes={axes!r}: must be one of {', '.join(map(str, FRAME_LENS))}")
         kw.setdefault("rate_hz", 100.0)
         super().__init__(link, **kw)
         self.axes = axes

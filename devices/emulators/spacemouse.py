@@ -15,10 +15,12 @@ import threading
 import time
 from pathlib import Path
 
+from common.files import MiB, read_bounded
 from devices.emulators.hidfake import FakeHidApi, FakeHidInterface
 from devices.errors import DeviceOptionError
 
 DEFAULT_IDS = (0x256F, 0xC635)  # SpaceMouse Compact
+MAX_CAPTURE_BYTES = 64 * MiB  # a capture line is ~20 bytes: hours of reports
 _DEVICE_LINE = re.compile(r"^#\s*device\s+([0-9a-fA-F]{4}):([0-9a-fA-F]{4})\s*$")
 
 
@@ -26,9 +28,11 @@ def load_capture(path: str | Path) -> tuple[tuple[int, int], list[bytes]]:
     """(vendor id, product id) and the reports of a capture file; errors name file:line."""
     p = Path(path)
     try:
-        lines = p.read_text(encoding="utf-8").splitlines()
+        lines = read_bounded(p, MAX_CAPTURE_BYTES).decode("utf-8").splitlines()
     except OSError as exc:
         raise DeviceOptionError(f"{p}: cannot read the capture file: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise DeviceOptionError(f"{p}: not a capture file (not UTF-8 text)") from None
     ids = DEFAULT_IDS
     reports = []
     for n, line in enumerate(lines, 1):

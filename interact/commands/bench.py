@@ -10,15 +10,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+from collections.abc import Callable
 
-# target name -> (module, help, extra options as (flag, add_argument kwargs)).
-TARGETS: dict[str, tuple[str, str, tuple[tuple[str, dict], ...]]] = {
+from interact.commands.keyframes import add_keyframes_option
+
+# target name -> (module, help, extra options: (flag, add_argument kwargs) or a function that
+# adds a shared option to the parser).
+Option = tuple[str, dict] | Callable[[argparse.ArgumentParser], None]
+TARGETS: dict[str, tuple[str, str, tuple[Option, ...]]] = {
     "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step", (
         ("--seconds", {"type": float, "default": 1.0, "help": "time per measurement"}),
     )),
     "pose": ("sim.keyframes_bench", "keyframe poses per second for 1, 100, 1000 characters", (
         ("--seconds", {"type": float, "default": 0.5, "help": "time per measurement"}),
-        ("--set", {"metavar": "FILE", "help": "keyframe set TOML (default: the paper set)"}),
+        add_keyframes_option,
     )),
     "render": ("render.bench", "frames per second for 1, 100, 1000 characters at 1280x720", (
         ("--seconds", {"type": float, "default": 2.0, "help": "time per character count"}),
@@ -47,8 +52,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     for name, (module_name, help_text, options) in TARGETS.items():
         tp = targets.add_parser(name, help=help_text, description=help_text)
         tp.add_argument("--json", action="store_true", help="print one JSON object")
-        for flag, kwargs in options:
-            tp.add_argument(flag, **kwargs)
+        for option in options:
+            if callable(option):
+                option(tp)
+            else:
+                tp.add_argument(option[0], **option[1])
         tp.set_defaults(func=_run, bench_module=module_name)
 
 

@@ -14,6 +14,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from interact.commands import check_number
+from interact.commands.keyframes import add_keyframes_option
+
 # The characters stand on the config's 3 x 2 grid (row 0 at z = 0, row 1 behind it at +z);
 # pushes that send a character back (-z) go to row 0, the rest to row 1, so no two collide.
 DEMO_IMPACTS = (
@@ -47,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="headless video frame rate")
     p.add_argument("--no-video", action="store_true",
                    help="headless: only simulate and summarise")
+    add_keyframes_option(p)
     p.set_defaults(func=run)
 
 
@@ -58,10 +62,8 @@ def use_window(args: argparse.Namespace) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.duration is not None and not args.duration > 0:
-        from common.errors import UserError
-
-        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    check_number("--duration", args.duration, above=0)
+    check_number("--fps", args.fps, above=0, at_most=240)
     return _windowed(args) if use_window(args) else _headless(args)
 
 
@@ -78,13 +80,17 @@ def _windowed(args: argparse.Namespace) -> int:
           "I for the paper's impacts, space pause, R reset, Esc quit", flush=True)
     opts = SessionOptions(sim=cfg, n_characters=1, clock="wall", duration=args.duration,
                           source="demo", argv=sys.argv[1:])
-    return finish(run_windowed(opts, title="interact demo", hint=HINT), quiet=False)
+    return finish(run_windowed(opts, title="interact demo", hint=HINT,
+                                       keyframes=args.keyframes), quiet=False)
 
 
 def _headless(args: argparse.Namespace) -> int:
     from interact.commands.simulate import build_world
+    from render.snapshot import KeyframePoser
     from sim import scenario
 
+    # loaded first: a set that does not load is refused before anything runs
+    poser = KeyframePoser(args.keyframes) if args.keyframes or not args.no_video else None
     if args.duration is None:
         args.duration = HEADLESS_DURATION
     specs = [f"{spec},id={i}" for i, (_, spec) in enumerate(DEMO_IMPACTS)]
@@ -106,11 +112,11 @@ def _headless(args: argparse.Namespace) -> int:
         print(f"  {label} ({spec})")
         print(f"    {line}; went through: {', '.join(sorted(seen))}")
     if not args.no_video:
-        _render(args, states, forces, points)
+        _render(args, states, forces, points, poser)
     return 0
 
 
-def _render(args: argparse.Namespace, states, forces, points) -> None:
+def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     import math
 
     import numpy as np
@@ -118,7 +124,6 @@ def _render(args: argparse.Namespace, states, forces, points) -> None:
     from common.errors import UserError
     from render.camera import Camera
     from render.offscreen import parse_size
-    from render.snapshot import KeyframePoser
     from render.trajectory import Trajectory, contact_sheet, render_trajectory
 
     out = Path(args.out)
@@ -131,6 +136,6 @@ def _render(args: argparse.Namespace, states, forces, points) -> None:
     # From the front-left and a little above: the pushes run mostly along z.
     camera = Camera(azimuth=math.radians(55.0), elevation=math.radians(18.0))
     frames = render_trajectory(traj, video, size=parse_size(args.size), fps=args.fps,
-                               camera=camera, pose_fn=KeyframePoser())
-    sheet = contact_sheet(traj, out / "demo.png", camera=camera, pose_fn=KeyframePoser())
+                               camera=camera, pose_fn=poser)
+    sheet = contact_sheet(traj, out / "demo.png", camera=camera, pose_fn=poser)
     print(f"wrote {video} ({frames} frames) and {sheet}")

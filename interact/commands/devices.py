@@ -9,6 +9,8 @@ import time
 
 import numpy as np
 
+from interact.commands import check_number
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("devices", help="list devices, read samples from one, print udev rules",
@@ -113,6 +115,9 @@ def _read(args: argparse.Namespace) -> int:
     from devices.errors import DeviceError
     from interact.channels.samples import message
 
+    check_number("--count", args.count, at_least=1)
+    check_number("--seconds", args.seconds, above=0)
+    check_number("--timeout", args.timeout, above=0)
     dev = devices.create(args.url)
     dev.open()
     t0 = dev.opened_ns

@@ -6,6 +6,8 @@ import argparse
 import signal
 import threading
 
+from interact.commands import check_number
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from devices.emulators import EMULATORS
@@ -42,6 +44,9 @@ def _run(args: argparse.Namespace) -> int:
     from devices.emulators import emulator_class
     from devices.emulators.base import Faults, UdpEmulator
 
+    check_number("--rate", args.rate, above=0, at_most=100_000)
+    check_number("--seconds", args.seconds, above=0)
+    check_number("--port", args.port, at_least=0, at_most=65535)
     cls = emulator_class(args.driver)
     try:
         faults = Faults.parse(args.faults)

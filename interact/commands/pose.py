@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
+from common.files import atomic_output
 from interact.commands.keyframes import add_keyframes_option
 
 
@@ -34,13 +35,13 @@ def _run(args: argparse.Namespace) -> int:
     from sim.interpolation import PoseSpace
     from sim.keyframes import load_keyframe_set
 
-    if args.trajectory and not args.out:
+    if args.trajectory is not None and not args.out:
         raise UserError("--trajectory needs --out POSES.csv")
-    if args.at and args.out:
+    if args.at is not None and args.out:
         raise UserError("--out goes with --trajectory; --at prints JSON")
     kset = load_keyframe_set(args.keyframes)
     space = PoseSpace(kset)
-    if args.at:
+    if args.at is not None:
         q, b = parse_point(kset, args.at)
         pose = space.pose(q[None], b)[0]
         print(json.dumps({n: [round(float(v), 9) for v in qj]
@@ -60,6 +61,9 @@ def parse_point(kset, spec: str) -> tuple[np.ndarray, int]:
     """``"theta_x=0.1,d_z=0.5,b=stand_up"`` -> (q (D,), behaviour index); angles in radians."""
     q = kset.hub.copy()
     b = 0
+    if not spec.strip():
+        raise UserError('--at "": give key=value pairs, e.g. --at "theta_z=0.3,b=walk" (the '
+                        f"set's keys: {', '.join(x.name for x in kset.dims)}, b)")
     for item in spec.split(","):
         key, sep, value = item.strip().partition("=")
         if not sep:
@@ -91,7 +95,5 @@ def write_poses(path: Path, joints: list[str], t: np.ndarray, ids: np.ndarray,
     header = ["t", "id"] + [f"{j}.{c}" for j in joints for c in "wxyz"]
     body = np.column_stack([t, ids, poses.reshape(len(poses), -1)])
     fmt = ["%.4f", "%d"] + ["%.6g"] * (body.shape[1] - 2)
-    try:
-        np.savetxt(path, body, fmt=fmt, delimiter=",", header=",".join(header), comments="")
-    except OSError as exc:
-        raise UserError(f"{path}: cannot write: {exc.strerror}") from None
+    with atomic_output(path) as f:
+        np.savetxt(f, body, fmt=fmt, delimiter=",", header=",".join(header), comments="")

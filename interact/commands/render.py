@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 
 from common.errors import UserError
+from interact.commands.keyframes import add_keyframes_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,8 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=4, metavar="N",
                    help="multisample anti-aliasing samples (0: off, faster)")
     p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
-    p.add_argument("--keyframes", metavar="FILE", help="keyframe set TOML for the pose "
-                   "(default: configs/keyframes/paper.toml)")
+    add_keyframes_option(p)
     p.add_argument("--compare", metavar="B.toml", help="also pose the same rigid-body "
                    "motion with this keyframe set, side by side (left: --keyframes, right: "
                    "this)")
@@ -64,6 +65,12 @@ def run(args: argparse.Namespace) -> int:
     if args.compare and args.rest_pose:
         raise UserError("--compare poses both sets; it does not go with --rest-pose")
     out = Path(args.out) if args.out else Path(args.file).with_suffix(".mp4")
+    if args.out and args.out.endswith(("/", os.sep)) and not out.is_dir():
+        try:  # DIR/ says "a folder" even with a dot in its name
+            out.mkdir(parents=True)
+        except OSError as exc:
+            raise UserError(f"--out {args.out}: cannot create the folder: {exc.strerror}"
+                            ) from None
     start = time.perf_counter()
     tty = sys.stderr.isatty()
 

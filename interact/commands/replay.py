@@ -124,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         commands_at=plan.commands_at, trajectory_out=args.out, source=plan.source,
         argv=sys.argv[1:])
     if not args.headless and display_available() and not args.as_fast_as_possible:
-        return finish(run_windowed(opts, live=False), args.quiet)
+        return finish(run_windowed(opts, live=False, keyframes=args.keyframes), args.quiet)
     check = StateCheck(plan.recording) if plan.recording is not None else None
     feedback = FeedbackCheck(plan.recording) if plan.recording is not None else None
     result = run_session(opts, on_status=status_printer(args.quiet),

@@ -6,6 +6,9 @@ import argparse
 import sys
 from typing import Any
 
+from interact.commands import check_number
+from interact.commands.keyframes import add_keyframes_option
+
 DESCRIPTION = """\
 A live session: device samples become forces on the characters at a fixed step (1 kHz by
 default, [world] dt), paced by the wall clock, optionally recorded to MCAP. A device is a URL
@@ -25,6 +28,8 @@ session and closes the recording cleanly."""
 
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
     """Options ``run`` shares with ``replay``."""
+    add_keyframes_option(p, help="keyframe set TOML that poses the characters in the window "
+                           "or video (default: configs/keyframes/paper.toml)")
     p.add_argument("--record", metavar="FILE.mcap", help="record the session to this MCAP file")
     p.add_argument("--headless", action="store_true", help="no window, even with a display")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
@@ -98,8 +103,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.characters < 1:
         raise UserError(f"--characters {args.characters}: must be at least 1")
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    check_number("--duration", args.duration, above=0)
+    check_number("--rate", args.rate, above=0)
     if args.sim_clock and args.duration is None:
         raise UserError("--sim-clock runs as fast as possible: give --duration")
     if args.video and not args.headless:
@@ -119,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration, record=args.record, loop=loop, rec=rec,
         source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:])
     if args.video:
-        return finish(run_video(opts, args.video), args.quiet)
+        return finish(run_video(opts, args.video, args.keyframes), args.quiet)
     if not args.headless and display_available() and not args.sim_clock:
-        return finish(run_windowed(opts), args.quiet)
+        return finish(run_windowed(opts, keyframes=args.keyframes), args.quiet)
     return finish(run_session(opts, on_status=status_printer(args.quiet)), args.quiet)

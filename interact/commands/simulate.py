@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import replace
-from pathlib import Path
 
 from common.errors import UserError
+from common.files import atomic_output
+from interact.commands import check_number
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,8 +45,7 @@ def build_world(args: argparse.Namespace):
         cfg = replace(cfg, world=replace(cfg.world, dt=args.dt))
     if args.characters < 1:
         raise UserError(f"--characters {args.characters}: must be at least 1")
-    if not args.duration > 0:
-        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    check_number("--duration", args.duration, above=0)
     impacts = [parse_impact(spec, cfg, args.characters) for spec in args.impact]
     world = World(cfg, args.characters)
     for imp in impacts:
@@ -57,18 +57,11 @@ def run(args: argparse.Namespace) -> int:
     from sim import scenario
     from sim.trajectory import TrajectoryWriter
 
-    if args.rate <= 0:
-        raise UserError(f"--rate {args.rate:g}: must be > 0")
+    check_number("--rate", args.rate, above=0)
     cfg, world = build_world(args)
     every = max(1, int(round(1.0 / (args.rate * world.dt))))
     if args.out:
-        out_path = Path(args.out)
-        try:
-            out_path.parent.mkdir(parents=True, exist_ok=True)
-            out = out_path.open("w", newline="")
-        except OSError as exc:
-            raise UserError(f"--out {args.out}: cannot write: {exc.strerror}") from None
-        with out:
+        with atomic_output(args.out, newline="") as out:  # whole, or the old file untouched
             writer = TrajectoryWriter(out)
             summary = scenario.run(
                 world, args.duration, every,

@@ -219,3 +219,22 @@ def test_port_absent_is_one_clear_error(tmp_path):
         devices.open(f"bota://{missing}")
     assert str(err.value) == (f"bota://{missing}: port {missing} not found (unplugged? "
                               "`interact devices list` shows the ports)")
+
+
+def test_netft_sequence_stepping_back_is_a_resync_not_four_billion_lost(kit):
+    """Issue 12: an RDT sequence that went back (the sensor restarted its counter, or the
+    network repeated a datagram) counted ``lost=107374181125``."""
+    make, query, _expect, _faults = kit.PROTOCOLS["ati-netft"]
+    with make(auto_stream=False) as emu:
+        with devices.open(kit.url_for(emu, query), spec=kit.SPEC, queue=10_000) as dev:
+            kit.collect(dev, lambda s: False, timeout=0.05)  # the handshake's record
+            base = dict(dev.counters.as_dict())
+            kit.send(emu, emu.script(["good"] * 5))
+            emu.rdt_sequence = 0  # restarted: 1, 2, 3 again
+            kit.send(emu, emu.script(["good"] * 3))
+            emu.rdt_sequence -= 1  # the last record once more
+            kit.send(emu, emu.script(["good"] * 2))
+            got = kit.collect(dev, lambda s: len(s) >= 10)
+            counts = {k: dev.counters.as_dict()[k] - base[k] for k in ("lost", "resyncs")}
+    assert len(got) == 10 and all(s.valid for s in got)
+    assert counts == {"lost": 0, "resyncs": 2}

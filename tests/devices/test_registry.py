@@ -23,19 +23,28 @@ def test_parse_url():
         parse_url("/dev/ttyUSB0")
 
 
-def test_nested_pyserial_url_keeps_its_own_query(kit, tmp_path):
+def test_nested_pyserial_url_keeps_its_own_query(kit, capfd):
     make, query, _e, _f = kit.PROTOCOLS["bota"]
-    log = tmp_path / "spy.txt"
     with make(auto_stream=False) as emu:
-        url = f"bota://spy://{emu.port}?file={log}&sinc=26"
+        url = f"bota://spy://{emu.port}?all&sinc=26"
         with devices.open(url) as dev:
             assert dev.options["sinc"] == 26
-            quoted = log.as_posix().replace("/", "%2F")
-            assert dev.transport.port == f"spy://{emu.port}?file={quoted}"
+            assert dev.transport.port == f"spy://{emu.port}?all="
             emu.write_raw(emu.script(["good"] * 3))
             assert len(kit.collect(dev, lambda s: len(s) >= 3)) == 3
-    text = log.read_text()  # pyserial's spy:// logged the real traffic both ways
+    text = capfd.readouterr().err  # pyserial's spy:// logged the real traffic both ways
     assert "TX   0000  43 " in text and " RX " in text  # 0x43 = 'C', the first command
+
+
+@pytest.mark.parametrize("port, why", [
+    ("spy:///dev/null?file=/tmp/x", "spy:// may log to stderr only"),
+    ("spy:///dev/null?fi%6Ce=/tmp/x", "spy:// may log to stderr only"),
+    ("alt:///dev/null?class=Serial", "pyserial URL alt:// is not allowed for a device"),
+])
+def test_pyserial_url_handlers_that_write_files_or_pick_classes_are_refused(port, why, tmp_path):
+    """Issue 12: ``bota://spy:///PORT?file=/path`` let a config write any file."""
+    with pytest.raises(devices.DeviceOptionError, match=why):
+        devices.create(f"bota://{port}")
 
 
 def test_option_errors_are_one_line():

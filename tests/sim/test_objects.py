@@ -46,3 +46,23 @@ def test_a_bad_object_is_one_clear_error():
     bad = OBJECTS.replace('shape = "sphere"', 'shape = "cone"')
     with pytest.raises(ConfigError, match=r"\[objects\[1\]\] shape = 'cone': must be one of"):
         config_from_section(parse_toml_text(bad, "objects"))
+
+
+@pytest.mark.parametrize("name", ['x" pos="0 9 0', "a b", "1box", "", "x" * 65, "bäll"])
+def test_an_object_name_that_is_not_an_identifier_is_refused(name):
+    """Issue 12: a name with ``"`` was pasted into the MJCF and could inject bodies."""
+    bad = OBJECTS.replace('name = "ball"', f"name = '{name}'")  # a TOML literal string
+    with pytest.raises(ConfigError, match=r"\[objects\[1\]\] name = .*: must be 1 to 64 letters"):
+        config_from_section(parse_toml_text(bad, "objects"))
+
+
+def test_the_mjcf_is_built_as_xml_so_values_are_never_markup():
+    """The world's MJCF comes from an element tree: one body per object, named as given."""
+    import xml.etree.ElementTree as ET
+
+    from sim.model import build_mjcf
+
+    cfg = config_from_section(parse_toml_text(OBJECTS, "objects"))
+    root = ET.fromstring(build_mjcf(cfg, 2))
+    names = [b.get("name") for b in root.iter("body")]
+    assert names == ["char0", "char1", "obj_box", "obj_ball"]

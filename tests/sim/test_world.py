@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import mujoco
 import numpy as np
+import pytest
 
 from sim.config import load_sim_config
 from sim.impacts import Impact
@@ -150,3 +151,21 @@ def test_theta_follows_section_4_1():
     assert np.isclose(theta[0, 2], a)
     # A counter-clockwise turn seen from above (psi > 0) is a negative theta_y.
     assert np.isclose(theta[0, 1], -psi)
+
+
+def test_a_force_mujoco_cannot_integrate_stops_the_world_instead_of_resetting_it(tmp_path,
+                                                                                  monkeypatch):
+    """Issue 12: a 1e12 N push made MuJoCo warn "Nan, Inf or huge value in QACC", reset the
+    world to t = 0 and go on ("upright, fell 0x"); and it wrote MUJOCO_LOG.TXT into the
+    working directory. Now the step raises one line naming the time, the character and the
+    force, and nothing is written."""
+    from sim.world import UnstableSimulation
+
+    monkeypatch.chdir(tmp_path)
+    cfg = load_sim_config()
+    world = World(cfg, 2)
+    world.schedule_impact(Impact(0.05, 1e12, 0.1, 1.0, 0.0, 0.0, id=1))
+    with pytest.raises(UnstableSimulation, match=r"^t = 0\.050 s: character 1 \(external "
+                       r"force 1e\+12 N\): MuJoCo: Nan, Inf or huge value in QACC at DOF 8"):
+        world.run(0.2)
+    assert list(tmp_path.iterdir()) == []
