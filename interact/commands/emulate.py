@@ -45,7 +45,7 @@ def _run(args: argparse.Namespace) -> int:
     from devices.emulators.base import Faults, UdpEmulator
 
     check_number("--rate", args.rate, above=0, at_most=100_000)
-    check_number("--seconds", args.seconds, above=0)
+    check_number("--seconds", args.seconds, at_least=0)  # 0: start, then stop at once
     check_number("--port", args.port, at_least=0, at_most=65535)
     cls = emulator_class(args.driver)
     try:
