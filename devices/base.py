@@ -293,6 +293,12 @@ class Device:
         """Whether samples come from a reader thread (False: generated in :meth:`poll`)."""
         return True
 
+    @property
+    def threaded(self) -> bool:
+        """Whether this device reads on its own thread (with its clock: a mock on a
+        simulated clock generates its samples in :meth:`poll` instead)."""
+        return self._uses_thread()
+
     def _pump(self) -> None:
         """Generate samples up to now on the caller's thread (devices without a thread)."""
 

@@ -33,7 +33,7 @@ RENDER_SIZE = (1280, 720)
 
 
 def _session_opts(url: str, seconds: float, record: str) -> Any:
-    from interact.session import DeviceEntry, SessionOptions
+    from interact.session_config import DeviceEntry, SessionOptions
     from sim.config import load_sim_config
 
     return SessionOptions(sim=load_sim_config(), devices=[DeviceEntry(url)], clock="wall",
@@ -68,8 +68,8 @@ class _Renderer:
 def measure(seconds: float, render: bool) -> dict[str, Any]:
     """One run: the loop's figures and the probe latencies (plus extras for the table)."""
     from devices.emulators.bota import BotaEmulator, encode_frame
+    from interact.process import SessionProcess
     from interact.recorder import read_recording
-    from interact.session import SessionProcess
 
     tmp = tempfile.mkdtemp(prefix="interact-bench-loop-")
     record = str(Path(tmp) / "bench.mcap")

@@ -25,7 +25,9 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
-from interact.session import DeviceEntry, SessionOptions, SessionProcess, SessionResult
+from interact.process import SessionProcess
+from interact.session import SessionResult
+from interact.session_config import DeviceEntry, SessionOptions
 from interact.snapshot import COUPLED, NO_PROXY, RELEASED, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 

@@ -102,6 +102,7 @@ class LoopStats:
         self._last_start: int | None = None
         self._rate_mark: tuple[int, int] | None = None  # (ticks, ns) at the last rate reading
         self.rate_hz = 0.0
+        self.rate_window_s = 1.0  # what the last rate reading spanned (1 s before any)
 
     def record(self, tick: TickTime) -> None:
         k = self.ticks % len(self.lateness)
@@ -122,9 +123,13 @@ class LoopStats:
         self.max_lateness_ns = max(self.max_lateness_ns, tick.lateness_ns)
 
     def update_rate(self, now_ns: int) -> float:
-        """The frequency counter: ticks per second since the previous call."""
-        if self._rate_mark is not None and now_ns > self._rate_mark[1]:
-            self.rate_hz = (self.ticks - self._rate_mark[0]) * 1e9 / (now_ns - self._rate_mark[1])
+        """The frequency counter: ticks per second since the previous call (which was
+        :attr:`rate_window_s` ago)."""
+        if self._rate_mark is not None:
+            self.rate_window_s = (now_ns - self._rate_mark[1]) / 1e9
+            if now_ns > self._rate_mark[1]:
+                self.rate_hz = (self.ticks - self._rate_mark[0]) * 1e9 / (now_ns
+                                                                         - self._rate_mark[1])
         self._rate_mark = (self.ticks, now_ns)
         return self.rate_hz
 

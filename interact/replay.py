@@ -29,7 +29,7 @@ from interact.channels.samples import sample
 from interact.forcelog import CsvOptions, read_force_log
 from interact.recorder import FORMAT, Recording, read_recording
 from interact.router import Route
-from interact.session import DeviceEntry, load_session_config
+from interact.session_config import DeviceEntry, load_session_config
 from sim.config import SimConfig
 from sim.coupling import CouplingConfig
 

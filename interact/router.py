@@ -218,6 +218,11 @@ class Router:
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
 
+    def world_replaced(self) -> None:
+        """The world was rebuilt (a reset): none of the forces handed to the old one are in
+        the new one. What the routes hold stays held."""
+        self._world_loaded = False
+
     # -- input ----------------------------------------------------------------------------
     def consume(self, i: int, samples: Sequence[Any], t: float) -> None:
         """Take route ``i``'s samples of this tick; the newest valid one is held from ``t``."""

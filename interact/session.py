@@ -1,16 +1,16 @@
 """A session: devices → router → world, at a fixed step, recorded; live or on a simulated clock.
 
 One :class:`Session` runs the loop in the calling process (``interact run --headless``,
-replay, tests, benchmarks); :class:`SessionProcess` runs the same session in a child process
-and shows it to the parent through a shared-memory :class:`~interact.snapshot.SnapshotBuffer`
-and a command queue, so that a window (or anything Python-heavy) in the parent never holds
-the loop's GIL.
+replay, tests, benchmarks); :class:`interact.process.SessionProcess` runs the same session in
+a child process. What a session is made of (:class:`SessionOptions`, the config it reads) is
+:mod:`interact.session_config`; what it records, :mod:`interact.channels`.
 
-Each loop *tick*: poll every device (everything that arrived, never blocking), record the
-samples, hand them to the router (sample-and-hold), apply the forces, step the world once
-(``[world] dt``), record what acted and, at ``state_rate_hz``, the characters' state. Ticks
-are numbered without gaps; a tick is the unit that replay keys on, so a replay feeds each
-recorded sample to the tick that consumed it live and reproduces the session exactly.
+Each loop *tick* (:meth:`Session._tick`): poll every device (everything that arrived, never
+blocking), record the samples, hand them to the router (sample-and-hold); run the commands
+due; apply the forces, step the world once (``[world] dt``), record what acted and, at
+``state_rate_hz``, the characters' state. Ticks are numbered without gaps; a tick is the
+unit that replay keys on, so a replay feeds each recorded sample to the tick that consumed it
+live and reproduces the session exactly.
 
 Clocks: ``clock="wall"`` stamps samples with ``time.perf_counter_ns`` and paces the ticks in
 real time (see interact.loop for the overrun policy); ``clock="sim"`` moves a
@@ -22,97 +22,62 @@ samples from it, deterministically), either as fast as possible (``speed=None``)
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import platform
 import queue as queue_mod
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 import devices
-from common.configfile import Section, load_toml, parse_toml_text, resolve_config
-from common.errors import ConfigError, UserError
+from common.errors import UserError
 from common.paths import open_for_writing
-from common.settings import read_settings, setting
-from devices.base import Device, DeviceInfo
+from devices.base import Device
 from devices.errors import DeviceError
 from devices.mock import ImpactMock
 from devices.samples import Sample
 from interact import __version__, channels
 from interact.haptics import HapticLink
-from interact.loop import DEFAULT_MAX_CATCHUP, DEFAULT_SPIN_US, LoopStats, Pacer, Realtime
+from interact.loop import LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
-from interact.router import Applied, Route, Router, split_fragment
-from sim.config import DEFAULT_CONFIG, SimConfig, config_from_section
-from sim.coupling import CouplingConfig, coupling_config, load_coupling_config, proxies
+from interact.router import Applied, Router
+from interact.session_config import DeviceEntry, SessionOptions, session_coupling
+from sim.coupling import proxies
 from sim.state import CharacterState
 from sim.world import World
 
-SESSION_TABLES = ("session", "device", "coupling")
 APPLIED, FEEDBACK, STATE, EVENTS, LOOP = (c.CHANNEL.topic for c in (
     channels.applied, channels.feedback, channels.state, channels.events, channels.loop))
 COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not a route
 
 
-@dataclass(frozen=True)
-class LoopSettings:
-    spin_us: float = setting(DEFAULT_SPIN_US, min=0.0, max=10_000.0, unit="us",
-                             doc="spin this long before each tick (after sleeping)")
-    max_catchup: int = setting(DEFAULT_MAX_CATCHUP, min=0, max=10_000,
-                               doc="late ticks run back to back, then dropped")
-    realtime: bool = setting(True, doc="ask for SCHED_FIFO (wall clock only; falls back "
-                                       "quietly)")
-    snapshot_every: int = setting(4, min=1, doc="ticks between shared-memory snapshots")
+@dataclass(eq=False)
+class DeviceSlot:
+    """One device of the session and what the loop keeps about it."""
 
+    entry: DeviceEntry
+    dev: Device | None  # None once a reader error closed it for good
+    name: str
+    on: bool  # an armed device is off until its command
+    handle: int | None = None  # index among the coupled devices (its proxy); None: routed
+    down_since: float | None = None  # loop time (s) of a disconnect not yet reconnected
+    not_recorded: int = 0  # samples beyond max_samples_per_tick, counted instead
+    rate_count: int = 0  # samples since the last status
+    rate_hz: float = 0.0  # over the last status interval
 
-@dataclass(frozen=True)
-class RecordSettings:
-    state_rate_hz: float = setting(100.0, min=0.1, max=100_000.0, unit="Hz",
-                                   doc="/characters/state messages per simulated second")
-    flush_ms: float = setting(50.0, min=1.0, max=10_000.0, unit="ms",
-                              doc="chunk length: what SIGKILL can lose at most")
-    max_samples_per_tick: int = setting(50, min=1, doc="per device; beyond it samples are "
-                                                       "counted, not written")
+    @property
+    def connected(self) -> bool:
+        return bool(self.dev is not None and self.dev.connected)
 
-
-@dataclass(frozen=True)
-class DeviceEntry:
-    """A device of the session: a URL (or device file) and its route; ``feed`` replaces
-    opening the URL (replay). A handle or pose input acts through a proxy instead of the
-    route, coupled by ``coupling`` (None: the session's). ``armed_by`` names the session
-    command that switches the device on and off (the window's ``impacts`` key): it stays
-    closed until then."""
-
-    url: str
-    route: Route = field(default_factory=Route)
-    feed: Any = None  # a callable(clock) -> Device, used instead of devices.create(url)
-    coupling: CouplingConfig | None = None
-    armed_by: str | None = None
-
-
-@dataclass
-class SessionOptions:
-    sim: SimConfig
-    n_characters: int = 1
-    devices: list[DeviceEntry] = field(default_factory=list)
-    clock: str = "wall"  # "wall" or "sim"
-    speed: float | None = 1.0  # sim clock: pace at this multiple of real time; None = AFAP
-    duration: float | None = None  # s (wall for the wall clock, simulated otherwise)
-    max_ticks: int | None = None
-    record: str | None = None
-    loop: LoopSettings = field(default_factory=LoopSettings)
-    rec: RecordSettings = field(default_factory=RecordSettings)
-    commands_at: list[tuple[int, str]] = field(default_factory=list)  # replayed commands
-    coupling: CouplingConfig | None = None  # handles' default; None: session_coupling(sim)
-    trajectory_out: str | None = None  # the trajectory CSV of sim/trajectory.py
-    trajectory_rate_hz: float = 100.0
-    source: str = "live"
-    argv: list[str] = field(default_factory=list)
+    @property
+    def replayed(self) -> bool:
+        return self.entry.feed is not None
 
 
 @dataclass
@@ -147,85 +112,6 @@ class SessionResult:
         return out
 
 
-# -- configuration ----------------------------------------------------------------------------
-def split_session_config(root: Section) -> tuple[Section, Section, list[Section]]:
-    """(simulation part, [session] table, [[device]] tables) of a config file's root."""
-    sim_data = {k: v for k, v in root.data.items() if k not in SESSION_TABLES}
-    sim_root = Section(sim_data, root.origin, "")
-    return sim_root, root.table("session"), root.tables("device")
-
-
-def load_session_config(path: str | None, text: str | None = None,
-                        origin: str = "") -> tuple[SimConfig, Section, list[Section]]:
-    """The simulation config plus the session's own tables, from a file or embedded text.
-
-    A session config is a simulation config (configs/paper.toml by default) that may also
-    hold ``[session]`` (loop and recording settings) and ``[[device]]`` tables (``url`` and
-    route keys); the whole text is kept so recordings embed it."""
-    if text is None:
-        p = resolve_config(path, DEFAULT_CONFIG)
-        root = load_toml(p)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{p}: cannot read: {exc}") from None
-        origin = str(p)
-    else:
-        root = parse_toml_text(text, origin)
-    sim_root, sess, devs = split_session_config(root)
-    cfg = replace(config_from_section(sim_root), source=origin, text=text)
-    return cfg, sess, devs
-
-
-def loop_settings(sess: Section) -> tuple[LoopSettings, RecordSettings, float | None]:
-    """Read ``[session]``: loop and recording settings, and ``rate_hz`` (None = 1 / dt)."""
-    rate = sess.float("rate_hz", 0.0, min=0.0, max=100_000.0) or None
-    loop = read_settings(LoopSettings, sess, strict=False)
-    rec = read_settings(RecordSettings, sess, strict=False)
-    sess.check_unknown()
-    return loop, rec, rate
-
-
-def session_coupling(cfg: SimConfig) -> CouplingConfig:
-    """The handles' coupling: configs/coupling.toml's ``[coupling]``, with the keys of the
-    session config's own ``[coupling]`` table (if it has one) over it."""
-    base = load_coupling_config()
-    if not cfg.text:
-        return base
-    root = parse_toml_text(cfg.text, cfg.source)
-    return coupling_config(root.table("coupling"), base) if root.has("coupling") else base
-
-
-def device_entries(urls: Sequence[str], tables: Sequence[Section], n_characters: int,
-                   coupling: CouplingConfig | None = None) -> list[DeviceEntry]:
-    """Devices from ``[[device]]`` tables, then from ``--device URL#route`` arguments. A
-    table's ``[device.coupling]`` sets that handle's coupling keys over ``coupling``."""
-    out = []
-    for t in tables:
-        url = t.str("url")
-        own = None
-        if t.has("coupling"):
-            own = coupling_config(t.table("coupling"), coupling)
-        route = Route.from_mapping({k: v for k, v in t.data.items()
-                                    if k not in ("url", "coupling")}, t.where(), n_characters)
-        out.append(DeviceEntry(url, route, coupling=own))
-    for given in urls:
-        url, frag = split_fragment(given)
-        out.append(DeviceEntry(url, Route.from_mapping(frag, f"--device {given!r}",
-                                                       n_characters)))
-    return out
-
-
-def with_rate(cfg: SimConfig, rate_hz: float | None) -> SimConfig:
-    """The loop runs one world step per tick: a rate sets the step to 1 / rate."""
-    if rate_hz is None:
-        return cfg
-    dt = 1.0 / rate_hz
-    if not 1e-5 <= dt <= 0.02:
-        raise UserError(f"rate {rate_hz:g} Hz: the step 1/rate must be 1e-05 to 0.02 s")
-    return replace(cfg, world=replace(cfg.world, dt=dt))
-
-
 def versions() -> dict[str, str]:
     import mcap
     import mujoco
@@ -235,7 +121,6 @@ def versions() -> dict[str, str]:
             "platform": platform.platform()}
 
 
-# -- the session ----------------------------------------------------------------------------
 class Session:
     """The loop, in the calling process. See the module docstring."""
 
@@ -262,18 +147,13 @@ class Session:
         self.dt = opts.sim.world.dt
         self.dt_ns = round(self.dt * 1e9)
         self.clock: Any = devices.SimClock(0) if opts.clock == "sim" else devices.WallClock()
-        self.devices: list[Device | None] = []
-        self.names: list[str] = []
+        self.slots: list[DeviceSlot] = []
         self.tick = 0
         self.steps = 0
         self.paused = False
         self.stop_reason = ""
         self._stop = threading.Event()
         self.stats = LoopStats(round(self.dt * 1e9 / (opts.speed or 1.0)))
-        self.not_recorded: list[int] = []
-        self._down_since: list[float | None] = []
-        self._rate_marks: list[int] = []
-        self.device_rate = np.zeros(0)
         self.recorder: Recorder | None = None
         self.t0_ns = 0
         self.applied: Applied | None = None
@@ -304,44 +184,36 @@ class Session:
         always, it only replays what was recorded)."""
         try:
             for e in self.opts.devices:
-                if e.feed is not None:
-                    dev = e.feed(self.clock)
-                else:
-                    dev = devices.create(e.url, clock=self.clock)
+                dev = e.feed(self.clock) if e.feed is not None \
+                    else devices.create(e.url, clock=self.clock)
                 if isinstance(dev, ImpactMock):  # weak/strong mean this session's presets
                     dev.presets = self.cfg.impacts
-                if self.clock.simulated and dev._uses_thread():
+                if self.clock.simulated and dev.threaded:
                     raise UserError(f"{e.url}: reads real hardware on its own thread; it "
                                     "needs the wall clock (drop --sim-clock)")
-                self.devices.append(dev)
-                self.names.append(dev.name)
-                if e.armed_by is None or e.feed is not None:
+                slot = DeviceSlot(e, dev, dev.name, on=e.armed_by is None)
+                self.slots.append(slot)
+                if e.armed_by is None or slot.replayed:
                     dev.open()
         except BaseException:
             self._close_devices()
             raise
-        n = len(self.devices)
-        self.not_recorded = [0] * n
-        self._down_since = [None] * n
-        self._rate_marks = [0] * n
-        self.device_rate = np.zeros(n)
-        self.device_on = np.array([e.armed_by is None for e in self.opts.devices], bool)
 
     def _setup_coupling(self) -> None:
         """Handles and pose inputs act through proxies: their order, couplings and link."""
-        self.coupled = [i for i, dev in enumerate(self.devices)
-                        if dev is not None and dev.kind in COUPLED_KINDS]
-        self.handle_of: list[int | None] = [None] * len(self.devices)
+        self.coupled = [i for i, s in enumerate(self.slots)
+                        if s.dev is not None and s.dev.kind in COUPLED_KINDS]
         for h, i in enumerate(self.coupled):
-            self.handle_of[i] = h
+            self.slots[i].handle = h
+        entries = [self.slots[i].entry for i in self.coupled]
         default = self.opts.coupling
-        if default is None and any(self.opts.devices[i].coupling is None for i in self.coupled):
+        if default is None and any(e.coupling is None for e in entries):
             default = session_coupling(self.cfg)
-        self.couplings = [self.opts.devices[i].coupling or default for i in self.coupled]
+        self.couplings = [e.coupling or default for e in entries]
         self.haptics: HapticLink | None = None
         self.coupled_ticks = np.zeros(len(self.coupled), np.int64)
         self._fed_back = np.zeros(len(self.coupled), bool)  # last /forces/feedback nonzero
-        self._is_handle = np.array([self.devices[i].kind == "handle" for i in self.coupled],
+        self._is_handle = np.array([self.slots[i].dev.kind == "handle" for i in self.coupled],
                                    bool)
         self.feedback = np.zeros((len(self.coupled), 3))  # last force commands
 
@@ -350,41 +222,35 @@ class Session:
         if not self.coupled:
             return World(self.cfg, self.opts.n_characters)
         world = World(self.cfg, self.opts.n_characters, proxies=proxies(self.couplings))
-        self.haptics = HapticLink(world, [self.devices[i] for i in self.coupled],
+        self.haptics = HapticLink(world, [self.slots[i].dev for i in self.coupled],
                                   self.couplings)
         return world
 
     def _default_frames(self) -> list[str]:
-        out = []
-        for dev in self.devices:
-            target = dev.calibration.target if dev is not None else "world"
-            out.append("body" if target == "body" else "world")
-        return out
+        """A route's frame when it names none: the device's mount target, body or world."""
+        return ["body" if s.dev is not None and s.dev.calibration.target == "body" else "world"
+                for s in self.slots]
 
     def _close_devices(self) -> None:
-        for dev in self.devices:
-            if dev is not None:
+        for s in self.slots:
+            if s.dev is not None:
                 with contextlib.suppress(Exception):
-                    dev.close()  # a handle gets zero force first (devices.base)
+                    s.dev.close()  # a handle gets zero force first (devices.base)
 
     def metadata(self) -> dict[str, str]:
         """``interact.session``: what a replay needs to rebuild the session (config,
         devices with their routes, specs and couplings, which command arms which)."""
-        import json
-        from dataclasses import asdict
-
         devs = []
-        for i, (e, dev) in enumerate(zip(self.opts.devices, self.devices, strict=True)):
-            info: DeviceInfo = dev.info
+        for i, s in enumerate(self.slots):
+            e, dev, info = s.entry, s.dev, s.dev.info
             route = e.route.as_dict()
             route["frame"] = ("world", "body", "heading")[int(self.router.route_frame[i])]
-            d = {"index": i, "url": e.url, "name": self.names[i], "kind": dev.kind,
+            d = {"index": i, "url": e.url, "name": s.name, "kind": dev.kind,
                  "driver": info.driver, "port": info.port, "serial": info.serial,
                  "model": info.model, "rate_hz": info.rate_hz, "route": route,
                  "calibration_target": dev.calibration.target, "spec": asdict(info.spec)}
-            h = self.handle_of[i]
-            if h is not None:
-                d["coupling"] = asdict(self.couplings[h])
+            if s.handle is not None:
+                d["coupling"] = asdict(self.couplings[s.handle])
             if e.armed_by is not None:
                 d["armed_by"] = e.armed_by
             devs.append(d)
@@ -419,8 +285,8 @@ class Session:
                 out = open_for_writing(opts.trajectory_out, "--out", newline="")
                 self.trajectory = TrajectoryWriter(out)
             if opts.record:
-                self.recorder = Recorder.open(opts.record, self.metadata(), self.names,
-                                              time.time_ns(),
+                self.recorder = Recorder.open(opts.record, self.metadata(),
+                                              [s.name for s in self.slots], time.time_ns(),
                                               flush_ms=opts.rec.flush_ms)
             return self._loop(paced)
         finally:
@@ -517,16 +383,26 @@ class Session:
         assert self.recorder is not None
         self.recorder.t0_unix_ns = time.time_ns() - (time.perf_counter_ns() - wall0)
 
+    # -- one tick -----------------------------------------------------------------------
     def _tick(self, t_loop_ns: int, state_every: int) -> None:
+        """Devices, then commands, then (unless paused) the world."""
         tick = self.tick
-        t_loop = t_loop_ns * 1e-9
         t_route = tick * self.dt  # the router's time: ticks, so replays hold identically
         if self.clock.simulated:
             self.clock.set_ns(tick * self.dt_ns)
+        self._poll_devices(tick, t_loop_ns, t_route)
+        self._run_commands(tick, t_loop_ns)
+        if not self.paused:
+            self._step_world(tick, t_loop_ns, t_route, state_every)
+
+    def _poll_devices(self, tick: int, t_loop_ns: int, t_route: float) -> None:
+        """Take what every device delivered: record it, hand forces to the router and
+        handle samples to the haptic link, report connection events."""
+        t_loop = t_loop_ns * 1e-9
         rec = self.recorder
-        on = self.device_on
-        for i, dev in enumerate(self.devices):
-            if dev is None or not (on[i] or dev.is_open):
+        for i, slot in enumerate(self.slots):
+            dev = slot.dev
+            if dev is None or not (slot.on or dev.is_open):
                 continue
             try:
                 batch = dev.poll()
@@ -534,28 +410,33 @@ class Session:
                 self._device_event(i, "error", str(exc), t_loop_ns)
                 with contextlib.suppress(Exception):
                     dev.close()
-                self.devices[i] = None
+                slot.dev = None
                 continue
-            h = self.handle_of[i]
             if batch:
-                self._rate_marks[i] += len(batch)
+                slot.rate_count += len(batch)
                 if rec is not None:
                     self._record_samples(i, batch, tick, t_loop, t_loop_ns)
-                if h is None and on[i]:
+                if slot.handle is None and slot.on:
                     self.router.consume(i, batch, t_route)
             for ev in dev.poll_events():
                 self._device_event(i, ev.kind, ev.message, t_loop_ns, ev.t_ns)
-            if h is not None:  # up as the loop saw it (events consumed), so replays agree
-                self.haptics.feed(h, batch, bool(on[i]) and self._down_since[i] is None)
+            if slot.handle is not None:  # up as the loop saw it (events consumed): replays agree
+                self.haptics.feed(slot.handle, batch, slot.on and slot.down_since is None)
+
+    def _run_commands(self, tick: int, t_loop_ns: int) -> None:
+        """The parent's commands (every 10 ticks) and the replayed ones due at this tick."""
         if self.commands is not None and tick % 10 == 0:
             self._drain_commands(t_loop_ns)
         while self._commands_at and self._commands_at[0][0] <= tick:
             self._command(self._commands_at.pop(0)[1], t_loop_ns)
-        if self.paused:
-            return
+
+    def _step_world(self, tick: int, t_loop_ns: int, t_route: float, state_every: int) -> None:
+        """Apply the routed forces and the proxies' couplings, step the world once, send the
+        handles their forces, record what acted and (at its rate) the state."""
+        t_loop = t_loop_ns * 1e-9
+        rec = self.recorder
         world = self.world
-        state = world.state()
-        applied = self.router.apply(world, state, t_route)
+        applied = self.router.apply(world, world.state(), t_route)
         haptics = self.haptics
         forces = haptics.apply() if haptics is not None else None
         world.step()
@@ -613,30 +494,32 @@ class Session:
             newest_valid = next((s for s in reversed(batch) if s.valid), None)
             if newest_valid is not None and newest_valid not in keep:
                 keep = [newest_valid] + batch[-(cap - 1):]
-            self.not_recorded[i] += len(batch) - len(keep)
+            self.slots[i].not_recorded += len(batch) - len(keep)
         topic = channels.samples.CHANNEL.topic_of(i)
         t0 = self.t0_ns
         message = channels.samples.message
         for s in keep:
             rec.write(topic, t_loop_ns, message(s, tick, t_loop, t0), s.t_arrival_ns - t0)
 
+    # -- events and commands ----------------------------------------------------------------
     def _device_event(self, i: int, kind: str, message: str, t_loop_ns: int,
                       t_ns: int | None = None) -> None:
+        slot = self.slots[i]
         t = t_loop_ns * 1e-9
         extra: dict[str, Any] = {}
         if kind in ("disconnected", "error"):
             self._release(i)
-            self._down_since[i] = t
-        elif kind == "reconnected" and self._down_since[i] is not None:
-            extra["gap_s"] = round(t - self._down_since[i], 6)
-            self._down_since[i] = None
+            slot.down_since = t
+        elif kind == "reconnected" and slot.down_since is not None:
+            extra["gap_s"] = round(t - slot.down_since, 6)
+            slot.down_since = None
         if t_ns is not None:
             extra["t_event"] = (t_ns - self.t0_ns) * 1e-9
         self._event(kind, i, message, **extra)
 
     def _release(self, i: int) -> None:
         """Device i no longer acts: its route lets go, or its proxy is released."""
-        h = self.handle_of[i]
+        h = self.slots[i].handle
         if h is None:
             self.router.release(i)
         elif self.haptics is not None:
@@ -676,35 +559,44 @@ class Session:
                 self._pacer.period_ns = round(self.dt_ns / x)
                 self._event("command", None, cmd)
             return
-        armed = [i for i, e in enumerate(self.opts.devices) if e.armed_by == cmd]
+        armed = [i for i, s in enumerate(self.slots) if s.entry.armed_by == cmd]
         if cmd not in ("pause", "resume", "reset") and not armed:
             return
         self._event("command", None, cmd)
         if armed:
             for i in armed:
-                self._switch(i, not self.device_on[i], t_loop_ns)
+                self._switch(i, not self.slots[i].on, t_loop_ns)
         elif cmd == "pause":
-            self.paused = True
-            if self.haptics is not None:  # a frozen world pushes no hand
-                zero = np.zeros((len(self.coupled), 3))
-                self.haptics.command(zero)
-                self._feedback(zero, np.zeros(len(zero), bool), self.tick, t_loop_ns * 1e-9,
-                               t_loop_ns)
+            self._pause(t_loop_ns)
         elif cmd == "resume":
             self.paused = False
         else:
-            self.world = self._new_world()
-            self.router._world_loaded = False
+            self._reset()
+
+    def _pause(self, t_loop_ns: int) -> None:
+        """The world stops stepping; a frozen world pushes no hand."""
+        self.paused = True
+        if self.haptics is not None:
+            zero = np.zeros((len(self.coupled), 3))
+            self.haptics.command(zero)
+            self._feedback(zero, np.zeros(len(zero), bool), self.tick, t_loop_ns * 1e-9,
+                           t_loop_ns)
+
+    def _reset(self) -> None:
+        """A fresh world; the router's forces are no longer in it."""
+        self.world = self._new_world()
+        self.router.world_replaced()
 
     def _switch(self, i: int, on: bool, t_loop_ns: int) -> None:
         """Switch an armed device on (open it: a mock's script starts now) or off (close
         it, drop what it had queued, let go). A replayed device is only gated: it replays
         what the recorded one delivered while it was on."""
-        dev = self.devices[i]
-        self.device_on[i] = on
+        slot = self.slots[i]
+        slot.on = on
         if not on:
             self._release(i)
-        if dev is None or self.opts.devices[i].feed is not None:
+        dev = slot.dev
+        if dev is None or slot.replayed:
             return
         try:
             if on:
@@ -713,31 +605,29 @@ class Session:
                 dev.close()
                 dev.queue.get_all()
         except DeviceError as exc:
-            self.device_on[i] = False
+            slot.on = False
             self._device_event(i, "error", str(exc), t_loop_ns)
 
+    # -- status, snapshots, the end ------------------------------------------------------------
     def _device_status(self, elapsed_s: float) -> list[dict[str, Any]]:
         out = []
-        for i, dev in enumerate(self.devices):
-            rate = self._rate_marks[i] / elapsed_s if elapsed_s > 0 else 0.0
-            self.device_rate[i] = rate
-            self._rate_marks[i] = 0
-            c = dev.counters.as_dict() if dev is not None else {}
-            out.append({"index": i, "name": self.names[i],
-                        "connected": bool(dev is not None and dev.connected),
-                        "rate_hz": round(rate, 1), "samples": c.get("samples", 0),
+        for i, s in enumerate(self.slots):
+            s.rate_hz = s.rate_count / elapsed_s if elapsed_s > 0 else 0.0
+            s.rate_count = 0
+            c = s.dev.counters.as_dict() if s.dev is not None else {}
+            out.append({"index": i, "name": s.name, "connected": s.connected,
+                        "rate_hz": round(s.rate_hz, 1), "samples": c.get("samples", 0),
                         "invalid": c.get("invalid", 0), "dropped": c.get("dropped", 0),
                         "disconnects": c.get("disconnects", 0),
                         "reconnects": c.get("reconnects", 0),
-                        "not_recorded": self.not_recorded[i]})
+                        "not_recorded": s.not_recorded})
         return out
 
     def _status(self, now_ns: int, t_loop_ns: int) -> None:
-        prev = self.stats._rate_mark
         self.stats.update_rate(now_ns)
-        elapsed = (now_ns - prev[1]) / 1e9 if prev else 1.0
-        summary = channels.loop.message(self.stats.summary(), self._device_status(elapsed),
-                                        t_loop_ns * 1e-9, self.tick, self.world.time)
+        summary = channels.loop.message(
+            self.stats.summary(), self._device_status(self.stats.rate_window_s),
+            t_loop_ns * 1e-9, self.tick, self.world.time)
         if self.recorder is not None:
             self.recorder.write(LOOP, t_loop_ns, summary)
         if self.on_status is not None:
@@ -746,7 +636,7 @@ class Session:
 
     def _publish(self, running: bool = True) -> None:
         a = self.applied
-        d = len(self.devices)
+        d = len(self.slots)
         zeros_d = np.zeros((d, 3))
         status = self._last_status
         fresh = status is not None and status is not self._status_shown
@@ -754,8 +644,8 @@ class Session:
         self.snapshot.publish(
             tick=self.tick, sim_time=self.world.time, state=self.world.state(),
             force=self.world.held_force, point=self.world.held_point,
-            connected=np.array([dev is not None and dev.connected for dev in self.devices]),
-            device_rate_hz=self.device_rate,
+            connected=np.array([s.connected for s in self.slots]),
+            device_rate_hz=np.array([s.rate_hz for s in self.slots]),
             route_force=a.route_force if a is not None else zeros_d,
             route_point=a.route_point if a is not None else zeros_d,
             route_character=self.router.char if d else np.zeros(0, np.int64),
@@ -767,8 +657,9 @@ class Session:
 
     def _device_snapshot(self) -> dict[str, np.ndarray]:
         """The per-device snapshot fields: switched off, and the proxies of handles."""
-        d = len(self.devices)
-        out: dict[str, np.ndarray] = {"device_off": ~self.device_on}
+        d = len(self.slots)
+        out: dict[str, np.ndarray] = {"device_off": np.array([not s.on for s in self.slots],
+                                                             bool)}
         if self.haptics is None:
             return out
         from interact.snapshot import COUPLED, NO_PROXY, RELEASED
@@ -785,13 +676,10 @@ class Session:
         return out
 
     def _finish(self, wall_s: float, error: str | None) -> SessionResult:
-        import json
-
         reason = self.stop_reason or "stopped"
         devs = self._device_status(max(wall_s, 1e-9))
-        for i, (d, c) in enumerate(zip(devs, self.router.counters, strict=True)):
-            h = self.handle_of[i]
-            d["applied"] = c.applied if h is None else int(self.coupled_ticks[h])  # ticks
+        for d, c, s in zip(devs, self.router.counters, self.slots, strict=True):
+            d["applied"] = c.applied if s.handle is None else int(self.coupled_ticks[s.handle])
             d["expired"] = c.expired
             d["nonfinite"] = c.nonfinite
             d["rejected"] = c.rejected
@@ -814,126 +702,3 @@ class Session:
 def run_session(opts: SessionOptions, **kw: Any) -> SessionResult:
     """Build and run a session in this process."""
     return Session(opts, **kw).run()
-
-
-# -- the session in its own process ------------------------------------------------------------
-def _child_main(opts: SessionOptions, shm_name: str, n_dev: int, commands: Any,
-                results: Any, feeds: dict[str, Any]) -> None:
-    from interact.snapshot import SnapshotBuffer
-
-    _die_with_parent()
-    if feeds:  # the window's mouse pokes arrive on these queues (devices/drivers/mouse.py feeds)
-        from devices.drivers.mouse import PokeFeed, attach_feed
-
-        for name, q in feeds.items():
-            attach_feed(name, PokeFeed(q))
-    snap = SnapshotBuffer(opts.n_characters, n_dev, name=shm_name, create=False)
-    try:
-        session = Session(opts, snapshot=snap, commands=commands)
-        results.put(("ready", None))
-        result = session.run()
-        results.put(("done", result))
-    except UserError as exc:
-        results.put(("error", str(exc)))
-    except BaseException as exc:  # noqa: BLE001 - reported to the parent as one line
-        results.put(("error", f"session process failed: {type(exc).__name__}: {exc}"))
-    finally:
-        snap.close()
-
-
-def _die_with_parent() -> None:
-    """SIGTERM this process when its parent dies, so the recording is still closed."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-class SessionProcess:
-    """A session in a child process: ``snapshot()`` to look, ``send()`` to command.
-
-    ``feeds`` names the ``mouse://FEED`` feeds whose pokes come from this process: for each,
-    :meth:`feed_queue` is the queue to give the window's :class:`devices.drivers.mouse.PokeFeed`."""
-
-    def __init__(self, opts: SessionOptions, feeds: Sequence[str] = ()) -> None:
-        import multiprocessing as mp
-
-        from interact.snapshot import SnapshotBuffer
-
-        self.opts = opts
-        ctx = mp.get_context("spawn")
-        self.snap = SnapshotBuffer(opts.n_characters, len(opts.devices))
-        self.commands = ctx.Queue()
-        self.results = ctx.Queue()
-        self.feeds = {name: ctx.Queue() for name in feeds}
-        self.proc = ctx.Process(target=_child_main, name="interact session", daemon=True,
-                                args=(opts, self.snap.name, len(opts.devices), self.commands,
-                                      self.results, self.feeds))
-        self.result: SessionResult | None = None
-        self.error: str | None = None
-
-    def start(self, timeout: float = 60.0) -> SessionProcess:
-        """Start the child and wait until its devices are open (errors are raised here)."""
-        self.proc.start()
-        kind, value = self._get(timeout)
-        if kind == "error":
-            self.proc.join(5)
-            raise UserError(value)
-        return self
-
-    def _get(self, timeout: float) -> tuple[str, Any]:
-        deadline = time.monotonic() + timeout
-        while True:
-            try:
-                return self.results.get(timeout=0.2)
-            except queue_mod.Empty:
-                if not self.proc.is_alive():
-                    return ("error", f"session process exited (code {self.proc.exitcode})")
-                if time.monotonic() > deadline:
-                    return ("error", "session process did not start in time")
-
-    def snapshot(self):
-        return self.snap.read()
-
-    def send(self, command: str) -> None:
-        """``stop``, ``pause``, ``resume``, ``reset`` or ``speed X``."""
-        self.commands.put(command)
-
-    def feed_queue(self, name: str = "default") -> Any:
-        return self.feeds[name]
-
-    @property
-    def running(self) -> bool:
-        return self.proc.is_alive() and self.result is None and self.error is None
-
-    def wait(self, timeout: float | None = None) -> SessionResult | None:
-        """Wait for the session to end; its result (or None, ``error`` set)."""
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while self.result is None and self.error is None:
-            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
-            if remaining == 0.0:
-                return None
-            kind, value = self._get(remaining if remaining is not None else 1e9)
-            if kind == "done":
-                self.result = value
-            elif kind == "error":
-                self.error = value
-        self.proc.join(5)
-        return self.result
-
-    def stop(self, timeout: float = 10.0) -> SessionResult | None:
-        if self.proc.pid is None:  # never started
-            return None
-        if self.proc.is_alive():
-            with contextlib.suppress(Exception):
-                self.send("stop")
-        result = self.wait(timeout)
-        if self.proc.is_alive():
-            self.proc.terminate()
-            self.proc.join(5)
-        return result
-
-    def close(self) -> None:
-        self.snap.close()

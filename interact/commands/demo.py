@@ -73,7 +73,7 @@ def _windowed(args: argparse.Namespace) -> int:
 
     from interact.commands.run import finish
     from interact.frontend import run_windowed
-    from interact.session import SessionOptions, load_session_config
+    from interact.session_config import SessionOptions, load_session_config
 
     cfg, _, _ = load_session_config(args.config)
     print(f"interact demo: one character of {cfg.source} in a window: drag it to push it, "

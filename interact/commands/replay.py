@@ -88,11 +88,8 @@ def run(args: argparse.Namespace) -> int:
     from interact.forcelog import CsvOptions, parse_pairs
     from interact.frontend import display_available, run_windowed
     from interact.replay import plan_from_csv, plan_from_mcap
-    from interact.session import (
-        SessionOptions,
-        load_session_config,
-        run_session,
-    )
+    from interact.session import run_session
+    from interact.session_config import SessionOptions, load_session_config
 
     path = Path(args.file)
     if not path.is_file():

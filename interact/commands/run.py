@@ -91,12 +91,12 @@ def run(args: argparse.Namespace) -> int:
     from common.errors import UserError
     from common.paths import check_writable
     from interact.frontend import display_available, run_video, run_windowed
-    from interact.session import (
+    from interact.session import run_session
+    from interact.session_config import (
         SessionOptions,
         device_entries,
         load_session_config,
         loop_settings,
-        run_session,
         session_coupling,
         with_rate,
     )

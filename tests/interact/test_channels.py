@@ -16,7 +16,8 @@ from interact.channels import CHANNELS, applied, channel_of, events, samples, st
 from interact.export import export_csv
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
-from interact.session import SessionOptions, run_session
+from interact.session import run_session
+from interact.session_config import SessionOptions
 from interact.trajectories import trajectory_from_recording
 from tests.interact.channel_checks import validate_recording
 

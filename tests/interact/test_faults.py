@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from interact.recorder import read_recording
-from interact.session import DeviceEntry, Session, SessionOptions
+from interact.session import Session
+from interact.session_config import DeviceEntry, SessionOptions
 from tests.interact.channel_checks import validate_recording
 
 
@@ -102,7 +103,7 @@ def test_flooding_device_is_bounded_and_counted(cfg):
     peak = [0]
 
     def watch(s):
-        peak[0] = max(peak[0], len(s.devices[0].queue))
+        peak[0] = max(peak[0], len(s.slots[0].dev.queue))
 
     result = Session(opts, on_tick=watch).run()
     dev = result.devices[0]

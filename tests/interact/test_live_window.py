@@ -16,9 +16,11 @@ from interact.frontend import (
     status_lines,
     with_window_devices,
 )
+from interact.process import SessionProcess
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
-from interact.session import SessionOptions, SessionProcess, run_session
+from interact.session import run_session
+from interact.session_config import SessionOptions
 
 FAST_IMPACTS = "mock://random-impacts?start=0.2&interval=0.5&seed=4"  # the key's, sooner
 

@@ -8,8 +8,9 @@ import time
 import numpy as np
 
 from devices.drivers.mouse import Poke
+from interact.process import SessionProcess
 from interact.recorder import read_recording
-from interact.session import DeviceEntry, SessionOptions, SessionProcess
+from interact.session_config import DeviceEntry, SessionOptions
 from interact.snapshot import SnapshotBuffer
 from sim.state import CharacterState
 

@@ -11,7 +11,8 @@ import pytest
 from common.errors import ConfigError
 from devices.samples import ForceSample
 from interact.router import Route, Router, split_fragment
-from interact.session import DeviceEntry, Session, SessionOptions
+from interact.session import Session
+from interact.session_config import DeviceEntry, SessionOptions
 from sim.impacts import Impact, surface_point
 from sim.state import CharacterState
 from sim.world import World

@@ -11,7 +11,8 @@ import pytest
 from devices.emulators.diy_handle import DIYHandleEmulator
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
-from interact.session import DeviceEntry, Session, SessionOptions, run_session, session_coupling
+from interact.session import Session, run_session
+from interact.session_config import DeviceEntry, SessionOptions, session_coupling
 from sim.coupling import CouplingConfig
 
 # The grip goes 5 cm in and out along z (toward the character) once every 2 s: with the
@@ -103,7 +104,7 @@ def test_the_recorded_coupling_is_the_one_replayed(tmp_path, cfg):
 
 
 def test_the_session_config_overrides_the_coupling_file(tmp_path):
-    from interact.session import load_session_config
+    from interact.session_config import load_session_config
 
     path = tmp_path / "session.toml"
     path.write_text("[coupling]\nstiffness = 1234.0\n[[device]]\nurl = 'mock://handle'\n"
@@ -111,7 +112,7 @@ def test_the_session_config_overrides_the_coupling_file(tmp_path):
     cfg, _, tables = load_session_config(str(path))
     base = session_coupling(cfg)
     assert base.stiffness == 1234.0 and base.damping == CouplingConfig().damping
-    from interact.session import device_entries
+    from interact.session_config import device_entries
 
     (entry,) = device_entries([], tables, 1, base)
     assert entry.coupling.offset == (0.5, 1.0, 0.5) and entry.coupling.stiffness == 1234.0
@@ -132,14 +133,14 @@ def test_unplugging_a_handle_zeroes_its_force_first_and_the_session_goes_on(tmp_
             if "frozen" not in marks and s.tick > 50 and np.abs(s.feedback[0]).max() > 0.2:
                 emu.frozen = True  # the board hangs, pushed: its USB cable is pulled
                 marks["frozen"] = now
-            elif "frozen" in marks and "down" not in marks and s._down_since[0] is not None:
+            elif "frozen" in marks and "down" not in marks and s.slots[0].down_since is not None:
                 marks["down"] = now  # the session heard of it
             elif "down" in marks and "thawed" not in marks and now - marks["down"] > 1e8:
                 emu.frozen = False  # plugged back in, 0.1 s later
                 marks["thawed"] = now
 
         session = Session(opts, on_tick=on_tick)
-        dev = session.devices[0]
+        dev = session.slots[0].dev
         sent: list[tuple[int, float]] = []
         real_send = dev._send_force
 
