@@ -121,9 +121,9 @@ class LiveView:
 
     def __init__(self, proc: SessionProcess, size: tuple[int, int] = (1280, 720),
                  title: str = "interact run", hint: list[str] | None = None,
-                 visible: bool = True, pose_fn: Any = None) -> None:
-        """``pose_fn``: a :func:`keyframe_poser` (default: the shipped keyframe set)."""
+                 visible: bool = True, keyframes: str | None = None) -> None:
         from devices.drivers.mouse import PokeFeed
+        from render.live_keyframes import LiveKeyframes
         from render.mouse import Poker
         from render.snapshot import SceneBuilder
         from render.window import Window
@@ -136,26 +136,43 @@ class LiveView:
         feeds = sorted(proc.feeds)
         self.local = PokeFeed()  # pokes nobody routes (no mouse device) are drained, dropped
         poker = Poker((PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local).send)
-        builder = SceneBuilder(pose_fn=pose_fn or keyframe_poser())
-        self.win = Window(size, title=title, builder=builder, poker=poker, visible=visible)
+        self.keyframes = LiveKeyframes(keyframes)  # edited, saved and reloaded while it runs
+        self.win = Window(size, title=title, builder=SceneBuilder(skeleton=self._skeleton()),
+                          poker=poker, visible=visible)
         self.last: Snapshot | None = None
+        self.drawn: Any = None  # the last render snapshot drawn
         self.slow = False
         self.frames = 0
 
     def frame(self) -> None:
         snap = self.proc.snapshot()
+        self.keyframes.poll()
+        skel = self._skeleton()
+        if skel is not None and skel is not self.win.builder.skeleton:
+            from render.snapshot import SceneBuilder
+
+            self.win.builder = SceneBuilder(skeleton=skel)  # the reloaded set's skeleton
         if snap is not None:
             self.last = snap
             self.win.paused = snap.paused  # the HUD says what the session does
-            self.win.draw(render_snapshot(snap, self.labels, self.hint))
+            az = self.win.camera.azimuth
+            self.drawn = self.keyframes.pose(render_snapshot(snap, self.labels, self.hint),
+                                             np.array([np.cos(az), 0.0, -np.sin(az)]))
+            self.win.draw(self.drawn)
             self.frames += 1
         self.local.drain()
         for e in self.win.events():
             self._on_event(e)
 
+    def _skeleton(self) -> Any:
+        poser = self.keyframes.poser
+        return None if poser is None else poser.skeleton
+
     def _on_event(self, e: str) -> None:
         send = self.proc.send
-        if e == "pause":
+        if e == "ghost":
+            self.keyframes.toggle_ghost()
+        elif e == "pause":
             send("resume" if self.last is not None and self.last.paused else "pause")
         elif e == "reset":
             send("reset")
@@ -197,10 +214,10 @@ def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact
     replay what was recorded. ``keyframes``: the keyframe set that poses the characters."""
     if live:
         opts = with_window_devices(opts)
-    poser = keyframe_poser(keyframes)  # a bad set is refused before the session starts
+    keyframe_poser(keyframes)  # a bad set is refused before the session starts
     proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
     try:
-        with LiveView(proc, title=title, hint=hint, pose_fn=poser) as view:
+        with LiveView(proc, title=title, hint=hint, keyframes=keyframes) as view:
             view.run()
     finally:
         result = proc.stop()  # also on Ctrl-C here: the child closes its recording

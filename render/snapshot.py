@@ -127,6 +127,23 @@ class KeyframePoser:
     def skeleton(self) -> Skeleton:
         return self.space.kset.skeleton
 
+    def continue_from(self, other: KeyframePoser) -> None:
+        """Take over ``other``'s place in time: the distance walked and the behaviour fades
+        (a reloaded set goes on from where the old one was, rather than from the start)."""
+        from sim.correspondence import Animator
+
+        old = other._animator
+        self._t = other._t
+        if old is None:
+            return
+        anim = Animator(self.space, old.n)
+        corr, was = anim.correspondence, old.correspondence
+        corr.d_front, corr.d_side = was.d_front.copy(), was.d_side.copy()
+        corr._rate = None if was._rate is None else was._rate.copy()
+        if old.weights is not None and old.weights.shape[1] == len(self.space.kset.behaviors):
+            anim.weights = old.weights.copy()
+        self._animator = anim
+
     def __call__(self, snap: Snapshot) -> np.ndarray | None:
         from sim.correspondence import Animator, behavior_indices
 
