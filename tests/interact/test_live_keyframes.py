@@ -9,7 +9,8 @@ import numpy as np
 
 from common.configfile import CONFIG_DIR
 from interact.frontend import LiveView
-from interact.session import SessionOptions, SessionProcess
+from interact.process import SessionProcess
+from interact.session_config import SessionOptions
 from render.live_keyframes import POLL_S, SHOW_S, LiveKeyframes
 from render.snapshot import Snapshot
 from sim.state import BEHAVIOR_NAMES
