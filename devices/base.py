@@ -85,6 +85,15 @@ class Option:
         return value
 
 
+@dataclass(frozen=True)
+class UsbId:
+    """A USB vendor and product id that a driver serves, and the model's name."""
+
+    vid: int
+    pid: int
+    name: str
+
+
 @dataclass
 class DeviceSpec:
     """What the device can do, as CHAI3D's cHapticDeviceInfo: limits the loop must respect.
@@ -227,6 +236,8 @@ class Device:
     description: ClassVar[str] = ""
     OPTIONS: ClassVar[tuple[Option, ...]] = ()
     SPEC: ClassVar[DeviceSpec] = DeviceSpec()
+    USB_IDS: ClassVar[tuple[UsbId, ...]] = ()  # what discovery and the udev rules know it by
+    BUS: ClassVar[str] = ""  # "serial", "hid" or "usb": what discovery puts in its URL
     # how long the reader waits between attempts to reopen a vanished port
     RECONNECT_INTERVAL_S: ClassVar[float] = 0.2
 

@@ -1,11 +1,15 @@
 """What is plugged in: serial ports, HID devices and USB devices, each with the driver URL
-that fits it when its USB ids are known. Also the source of ``configs/udev/70-interact.rules``.
+that fits it when a driver declares its USB ids (``USB_IDS``, collected here, as liquidctl's
+drivers own their ids). Also the source of ``configs/udev/70-interact.rules``.
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
+
+from devices.errors import DeviceError
 
 
 @dataclass(frozen=True)
@@ -17,37 +21,26 @@ class KnownDevice:
     bus: str  # "serial", "hid" or "usb": how the driver talks to it
 
 
-_SPACEMOUSE = [
-    (0x046D, 0xC626, "3Dconnexion SpaceNavigator"), (0x046D, 0xC627, "3Dconnexion SpaceExplorer"),
-    (0x046D, 0xC628, "3Dconnexion SpaceNavigator for Notebooks"),
-    (0x046D, 0xC629, "3Dconnexion SpacePilot Pro"), (0x046D, 0xC62B, "3Dconnexion SpaceMouse Pro"),
-    (0x046D, 0xC603, "3Dconnexion SpaceMouse (old)"), (0x046D, 0xC605, "3Dconnexion CADMan"),
-    (0x046D, 0xC606, "3Dconnexion SpaceMouse Classic"),
-    (0x046D, 0xC621, "3Dconnexion SpaceBall 5000"), (0x046D, 0xC623, "3Dconnexion SpaceTraveler"),
-    (0x046D, 0xC625, "3Dconnexion SpacePilot"),
-    (0x256F, 0xC62E, "3Dconnexion SpaceMouse Wireless (cable)"),
-    (0x256F, 0xC62F, "3Dconnexion SpaceMouse Wireless (receiver)"),
-    (0x256F, 0xC631, "3Dconnexion SpaceMouse Pro Wireless (cable)"),
-    (0x256F, 0xC632, "3Dconnexion SpaceMouse Pro Wireless (receiver)"),
-    (0x256F, 0xC633, "3Dconnexion SpaceMouse Enterprise"),
-    (0x256F, 0xC635, "3Dconnexion SpaceMouse Compact"),
-    (0x256F, 0xC636, "3Dconnexion SpaceMouse Module"),
-    (0x256F, 0xC638, "3Dconnexion SpaceMouse Bluetooth"),
-    (0x256F, 0xC63A, "3Dconnexion SpaceMouse Wireless BT"),
-    (0x256F, 0xC652, "3Dconnexion Universal Receiver"),
-]
+@functools.cache
+def known_devices() -> tuple[KnownDevice, ...]:
+    """Every USB id a driver declares (its ``USB_IDS``), the drivers in the registry's order;
+    a driver whose library is missing is passed over."""
+    from devices.registry import driver_class, schemes
 
-KNOWN_DEVICES: tuple[KnownDevice, ...] = tuple(
-    [KnownDevice(v, p, n, "spacemouse", "hid") for v, p, n in _SPACEMOUSE] + [
-        KnownDevice(0x08F7, 0x0010, "Vernier Go Direct (e.g. GDX-FOR)", "godirect", "hid"),
-        KnownDevice(0x0403, 0xCB48, "Novint Falcon", "falcon", "usb"),
-        KnownDevice(0x04D8, 0x000A, "OptoForce DAQ", "optoforce", "serial"),
-    ])
-_BY_ID = {(d.vid, d.pid): d for d in KNOWN_DEVICES}
+    out: list[KnownDevice] = []
+    for scheme in schemes():
+        try:
+            cls = driver_class(scheme)
+        except DeviceError:
+            continue
+        out += [KnownDevice(u.vid, u.pid, u.name, scheme, cls.BUS) for u in cls.USB_IDS]
+    return tuple(out)
 
 
 def known(vid: int | None, pid: int | None) -> KnownDevice | None:
-    return _BY_ID.get((vid, pid)) if vid is not None and pid is not None else None
+    if vid is None or pid is None:
+        return None
+    return next((d for d in known_devices() if (d.vid, d.pid) == (vid, pid)), None)
 
 
 def serial_ports() -> list[dict[str, Any]]:
@@ -118,14 +111,14 @@ def udev_rules() -> str:
     """The text of ``configs/udev/70-interact.rules`` for every known USB id."""
     lines = [
         "# udev rules for the devices the interact testbed drives (generated from",
-        "# devices/discovery.py KNOWN_DEVICES; regenerate with `interact devices udev`).",
+        "# the drivers' USB_IDS; regenerate with `interact devices udev`).",
         "# Install: sudo cp configs/udev/70-interact.rules /etc/udev/rules.d/ &&",
         "#          sudo udevadm control --reload && sudo udevadm trigger",
         "# Serial ports (ttyUSB*/ttyACM*) also need your user in the 'dialout' group:",
         "#          sudo usermod -aG dialout $USER   (then log in again)",
         "",
     ]
-    for d in KNOWN_DEVICES:
+    for d in known_devices():
         ids = f'ATTRS{{idVendor}}=="{d.vid:04x}", ATTRS{{idProduct}}=="{d.pid:04x}"'
         lines.append(f"# {d.name} ({d.scheme}://)")
         lines.append(f'SUBSYSTEM=="usb", {ids}, TAG+="uaccess", MODE="0660", GROUP="plugdev"')

@@ -20,10 +20,23 @@ a stream joined mid-frame is not an error.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from devices.base import Counters
+
+
+@dataclass(frozen=True)
+class FrameFormat:
+    """A protocol's frames, as a driver declares them (``DECODER = FrameFormat(...)``)."""
+
+    header: bytes
+    length: int
+    check: Callable[[np.ndarray], np.ndarray]  # (N, length) uint8 -> (N,) bool
+
+    def decoder(self, counters: Counters) -> FrameDecoder:
+        return FrameDecoder(self.header, self.length, self.check, counters)
 
 
 class FrameDecoder:

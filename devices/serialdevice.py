@@ -1,9 +1,12 @@
 """Base for drivers on a byte stream (serial port, USB CDC, pty, any pyserial URL).
 
-A serial driver sets ``BAUD`` (overridable with ``?baud=``), implements
-``_handshake(transport)`` (configure the device and start its stream; raise
-HandshakeError when it does not answer) and ``_decode(data, t_arrival_ns) -> list[Sample]``.
-Reconnects rerun the handshake with a fresh decoder (``_new_decoder``).
+A serial driver declares its facts as class attributes: ``BAUD`` (the ``baud`` option's
+default, added to its ``OPTIONS`` here), ``DECODER`` (how its byte stream splits: a
+:class:`devices.framing.FrameFormat` or :data:`devices.textlines.TEXT_LINES`) and, where
+discovery should know it, ``USB_IDS``. It implements ``_handshake(transport)`` (configure the
+device and start its stream; raise HandshakeError when it does not answer) and
+``_decode(data, t_arrival_ns) -> list[Sample]``. Reconnects rerun the handshake with a fresh
+decoder (``_new_decoder``).
 """
 
 from __future__ import annotations
@@ -17,14 +20,17 @@ from devices.transport import SerialTransport
 
 class SerialDevice(Device):
     BAUD: ClassVar[int] = 115200
+    DECODER: ClassVar[Any] = None  # .decoder(counters): FrameFormat, TEXT_LINES
+    BUS = "serial"
     READ_TIMEOUT_S: ClassVar[float] = 0.05
     OPTIONS: ClassVar[tuple[Option, ...]] = ()
 
-    @classmethod
-    def serial_options(cls, baud: int, *more: Option) -> tuple[Option, ...]:
-        """The ``baud`` option with this driver's default, plus the driver's own."""
-        return (Option("baud", int, baud, "serial baud rate (ignored by ptys and sockets)",
-                       min=1),) + more
+    def __init_subclass__(cls, **kw: Any) -> None:
+        """Give the driver's options the ``baud`` option, with its ``BAUD`` as default."""
+        super().__init_subclass__(**kw)
+        own = tuple(o for o in cls.OPTIONS if o.name != "baud")
+        cls.OPTIONS = (Option("baud", int, cls.BAUD, "serial baud rate (ignored by ptys and "
+                              "sockets)", min=1), *own)
 
     def __init__(self, target: str = "", **kw: Any) -> None:
         super().__init__(target, **kw)
@@ -63,7 +69,7 @@ class SerialDevice(Device):
         raise NotImplementedError
 
     def _new_decoder(self) -> Any:
-        raise NotImplementedError
+        return self.DECODER.decoder(self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         raise NotImplementedError

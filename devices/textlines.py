@@ -9,6 +9,16 @@ from devices.base import Counters
 MAX_LINE = 4096
 
 
+class LineFormat:
+    """A protocol of text lines, as a driver declares it (``DECODER = TEXT_LINES``)."""
+
+    def decoder(self, counters: Counters) -> LineSplitter:
+        return LineSplitter(counters)
+
+
+TEXT_LINES = LineFormat()
+
+
 class LineSplitter:
     def __init__(self, counters: Counters, terminator: bytes = b"\n") -> None:
         self.counters = counters

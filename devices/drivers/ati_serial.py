@@ -18,7 +18,7 @@ from devices.base import DeviceSpec, Option
 from devices.errors import HandshakeError
 from devices.samples import Sample
 from devices.serialdevice import SerialDevice
-from devices.textlines import LineSplitter
+from devices.textlines import TEXT_LINES
 from devices.transport import SerialTransport
 
 
@@ -48,8 +48,8 @@ class ATISerialDevice(SerialDevice):
     kind = "force"
     description = "ATI serial F/T controller, ASCII QS streaming"
     BAUD = 38400
-    OPTIONS = SerialDevice.serial_options(
-        38400,
+    DECODER = TEXT_LINES
+    OPTIONS = (
         Option("counts_per_force", float, 1.0, "counts per N (controller calibration)",
                min=1e-12),
         Option("counts_per_torque", float, 1.0, "counts per N·m (controller calibration)",
@@ -83,8 +83,6 @@ class ATISerialDevice(SerialDevice):
         transport.write(b"QS\r")
         self.info.model = "ATI F/T controller (ASCII)"
 
-    def _new_decoder(self) -> LineSplitter:
-        return LineSplitter(self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         lines = self.decoder.feed(data)

@@ -17,7 +17,7 @@ import numpy as np
 from devices.base import DeviceSpec, Option
 from devices.checks import crc16_x25_rows, le16
 from devices.errors import HandshakeError
-from devices.framing import FrameDecoder
+from devices.framing import FrameFormat
 from devices.samples import Sample
 from devices.serialdevice import SerialDevice
 from devices.transport import SerialTransport
@@ -48,8 +48,8 @@ class BotaDevice(SerialDevice):
     kind = "force"
     description = "Bota Systems serial F/T sensor (binary frames, CRC-16/X-25)"
     BAUD = 460800
-    OPTIONS = SerialDevice.serial_options(
-        460800,
+    DECODER = FrameFormat(HEADER, FRAME_LEN, check_frames)
+    OPTIONS = (
         Option("sinc", int, 512, "SINC filter length (period = sinc x 19.53 us)", min=1,
                max=65535),
         Option("chop", int, 0, "CHOP filter enable", choices=(0, 1)),
@@ -84,8 +84,6 @@ class BotaDevice(SerialDevice):
         self.info.model = "Bota serial F/T"
         self.info.rate_hz = 1.0 / (o["sinc"] * SINC_PERIOD_S)
 
-    def _new_decoder(self) -> FrameDecoder:
-        return FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

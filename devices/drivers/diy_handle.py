@@ -194,8 +194,7 @@ class DIYHandleDevice(SerialDevice):
     kind = "handle"
     description = "DIY 1-3 DoF haptic handle, open serial protocol (docs/diy-handle.md)"
     BAUD = 115200
-    OPTIONS: ClassVar[tuple[Option, ...]] = SerialDevice.serial_options(
-        115200,
+    OPTIONS: ClassVar[tuple[Option, ...]] = (
         Option("rate", int, 0, "STATE frames per second; 0 = the board's default", min=0,
                max=65535),
         Option("timeout", float, 1.0, "seconds to wait for each handshake answer", min=0.01),

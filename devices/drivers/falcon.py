@@ -43,7 +43,7 @@ import numpy as np
 
 from common.files import MiB, read_bounded
 from devices import usbio
-from devices.base import Device, DeviceSpec, Option
+from devices.base import Device, DeviceSpec, Option, UsbId
 from devices.drivers import falcon_kinematics as kin
 from devices.errors import DeviceNotFound, DeviceOptionError, Disconnected, HandshakeError
 from devices.samples import Sample
@@ -90,6 +90,8 @@ class FalconDevice(Device):
     scheme = "falcon"
     kind = "handle"
     description = "Novint Falcon (pyusb, FTDI), 3-DoF haptic handle"
+    USB_IDS = (UsbId(VID, PID, "Novint Falcon"),)
+    BUS = "usb"
     OPTIONS: ClassVar[tuple[Option, ...]] = (
         Option("firmware", str, "", "your copy of Novint's firmware file (not shipped)"),
         Option("emulate", bool, False, "an emulated Falcon behind a fake pyusb backend"),

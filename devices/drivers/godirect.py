@@ -45,7 +45,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from devices import hidio
-from devices.base import Device, DeviceSpec, Option
+from devices.base import Device, DeviceSpec, Option, UsbId
 from devices.errors import DeviceError, DeviceOptionError, Disconnected, HandshakeError
 from devices.samples import Sample
 
@@ -248,6 +248,8 @@ class GoDirectDevice(Device):
     scheme = "godirect"
     kind = "force"
     description = "Vernier Go Direct force sensor (GDX-FOR) over USB HID"
+    USB_IDS = (UsbId(VID, PID, "Vernier Go Direct (e.g. GDX-FOR)"),)
+    BUS = "hid"
     OPTIONS: ClassVar[tuple[Option, ...]] = (
         Option("emulate", bool, False, "talk to an emulated GDX-FOR behind a fake hidapi"),
         Option("rate", float, 0.0, "samples per second; 0 = the sensor's typical rate",

@@ -25,7 +25,7 @@ from devices.base import DeviceSpec, Option
 from devices.errors import DeviceOptionError, HandshakeError
 from devices.samples import Sample
 from devices.serialdevice import SerialDevice
-from devices.textlines import LineSplitter
+from devices.textlines import TEXT_LINES
 from devices.transport import SerialTransport
 
 WRENCH = ("fx", "fy", "fz", "tx", "ty", "tz")
@@ -47,8 +47,8 @@ class LineDevice(SerialDevice):
     kind = "force"
     description = "line-per-sample boards (HX711, Arduino, Hapkit): regex groups or CSV columns"
     BAUD = 115200
-    OPTIONS = SerialDevice.serial_options(
-        115200,
+    DECODER = TEXT_LINES
+    OPTIONS = (
         Option("pattern", str, "", "regex with named groups (fx..tz, t, others -> extras)"),
         Option("columns", str, "", "field names of a separated line (default fx,fy,fz)"),
         Option("sep", str, ",", "column separator; 'ws' = whitespace"),
@@ -116,8 +116,6 @@ class LineDevice(SerialDevice):
                     idx.append(i)
         return out, idx
 
-    def _new_decoder(self) -> LineSplitter:
-        return LineSplitter(self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         lines = self.decoder.feed(data)

@@ -18,10 +18,10 @@ import struct
 
 import numpy as np
 
-from devices.base import DeviceSpec, Option
+from devices.base import DeviceSpec, Option, UsbId
 from devices.checks import be16, sum16, sum16_rows
 from devices.errors import DeviceOptionError, HandshakeError
-from devices.framing import FrameDecoder
+from devices.framing import FrameDecoder, FrameFormat
 from devices.samples import Sample
 from devices.serialdevice import SerialDevice
 from devices.transport import SerialTransport
@@ -52,13 +52,16 @@ def _per_axis(text: str, where: str, key: str) -> np.ndarray:
     return np.broadcast_to(np.asarray(vals), (3,)).astype(float)
 
 
+FORMATS = {axes: FrameFormat(HEADERS[axes], FRAME_LENS[axes], check_frames) for axes in (3, 6)}
+
+
 class OptoForceDevice(SerialDevice):
     scheme = "optoforce"
     kind = "force"
     description = "OptoForce / OnRobot OMD 3- or 6-axis (USB CDC, checksummed BE frames)"
+    USB_IDS = (UsbId(0x04D8, 0x000A, "OptoForce DAQ"),)
     BAUD = 1_000_000
-    OPTIONS = SerialDevice.serial_options(
-        1_000_000,
+    OPTIONS = (
         Option("axes", int, 3, "3-axis (force) or 6-axis (force + torque) sensor",
                choices=(3, 6)),
         Option("rate", int, 1000, "samples per second", choices=tuple(SPEEDS)),
@@ -92,8 +95,7 @@ class OptoForceDevice(SerialDevice):
         self.info.rate_hz = float(o["rate"])
 
     def _new_decoder(self) -> FrameDecoder:
-        return FrameDecoder(HEADERS[self.axes], FRAME_LENS[self.axes], check_frames,
-                            self.counters)
+        return FORMATS[self.axes].decoder(self.counters)  # the frames depend on ?axes=
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

@@ -19,7 +19,7 @@ import numpy as np
 from devices.base import DeviceSpec, Option
 from devices.checks import crc16_modbus, crc16_modbus_rows, le16
 from devices.errors import HandshakeError
-from devices.framing import FrameDecoder
+from devices.framing import FrameFormat
 from devices.samples import Sample
 from devices.serialdevice import SerialDevice
 from devices.transport import SerialTransport
@@ -53,8 +53,8 @@ class RobotiqFT300Device(SerialDevice):
     kind = "force"
     description = "Robotiq FT 300 (Modbus RTU start, CRC-16/MODBUS stream frames)"
     BAUD = 19200
-    OPTIONS = SerialDevice.serial_options(
-        19200,
+    DECODER = FrameFormat(HEADER, FRAME_LEN, check_frames)
+    OPTIONS = (
         Option("timeout", float, 1.0, "seconds to wait for each Modbus answer", min=0.01),
     )
     SPEC = DeviceSpec(force_range=(300.0, 300.0, 300.0), torque_range=(30.0, 30.0, 30.0))
@@ -93,8 +93,6 @@ class RobotiqFT300Device(SerialDevice):
         self.info.model = "Robotiq FT 300"
         self.info.rate_hz = 100.0
 
-    def _new_decoder(self) -> FrameDecoder:
-        return FrameDecoder(HEADER, FRAME_LEN, check_frames, self.counters)
 
     def _decode(self, data: bytes, t_arrival_ns: int) -> list[Sample]:
         frames = self.decoder.feed(data)

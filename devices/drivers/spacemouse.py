@@ -37,7 +37,7 @@ import numpy as np
 
 from common import rotations as rot
 from devices import hidio
-from devices.base import Device, DeviceSpec, Option
+from devices.base import Device, DeviceSpec, Option, UsbId
 from devices.errors import DeviceOptionError
 from devices.samples import Sample
 
@@ -130,6 +130,9 @@ class SpaceMouseDevice(Device):
     scheme = "spacemouse"
     kind = "pose"
     description = "3Dconnexion SpaceMouse (hidapi), rate-controlled pose"
+    USB_IDS = tuple(UsbId(vid, pid, name if name.startswith("3Dconnexion") else
+                          f"3Dconnexion {name}") for (vid, pid), (name, _) in MODELS.items())
+    BUS = "hid"
     OPTIONS: ClassVar[tuple[Option, ...]] = (
         Option("emulate", str, "", "replay this capture file (one hex report per line) "
                                    "through a fake hidapi instead of a real device"),

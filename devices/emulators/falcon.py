@@ -40,9 +40,8 @@ import usb.backend
 import usb.core
 
 from devices.drivers import falcon_kinematics as kin
-from devices.drivers.falcon import decode_frame, encode_frame
+from devices.drivers.falcon import PID, VID, decode_frame, encode_frame
 
-VID, PID = 0x0403, 0xCB48
 STATUS = b"\x31\x60"  # FTDI modem status + line status bytes
 CHUNK = 62
 BAUD_LOADER, BAUD_UPLOAD, BAUD_RUN = 0x4138, 0x15, 0x0002

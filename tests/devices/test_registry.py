@@ -178,3 +178,24 @@ def test_every_shipped_device_file_loads():
             with dev:
                 dev.clock.advance(2.0)
                 assert dev.poll()
+
+
+def test_drivers_own_their_facts():
+    """Discovery and the udev rules know exactly the USB ids the drivers declare; a serial
+    driver's baud option defaults to its BAUD."""
+    from devices.discovery import known, known_devices
+    from devices.drivers.spacemouse import MODELS, SpaceMouseDevice
+    from devices.registry import BUILTIN, driver_class
+    from devices.serialdevice import SerialDevice
+
+    declared = {(u.vid, u.pid) for s in BUILTIN if s != "mock"
+                for u in driver_class(s).USB_IDS}
+    assert {(d.vid, d.pid) for d in known_devices()} == declared
+    assert {(u.vid, u.pid) for u in SpaceMouseDevice.USB_IDS} == set(MODELS)
+    assert known(0x256F, 0xC635).name == "3Dconnexion SpaceMouse Compact"
+    assert known(0x256F, 0xC635).bus == "hid" and known(0x04D8, 0x000A).bus == "serial"
+    for s in BUILTIN:
+        cls = driver_class(s) if s != "mock" else None
+        if cls is not None and issubclass(cls, SerialDevice):
+            baud = [o for o in cls.OPTIONS if o.name == "baud"]
+            assert len(baud) == 1 and baud[0].default == cls.BAUD, s
