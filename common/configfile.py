@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from common.errors import ConfigError
-from common.files import MiB, read_bounded
+from common.paths import MiB, read_bounded
 
 CONFIG_DIR = Path(str(resources.files("configs")))
 """The shipped default configs: ``configs/`` of the repository, installed as package data."""

@@ -13,8 +13,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)",
-                     re.IGNORECASE | re.ASCII)
+_LITERAL = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)"
+_NUMBER = re.compile(_LITERAL, re.IGNORECASE | re.ASCII)
+_COLUMN = re.compile(rf"(?:[ \t]*(?:{_LITERAL})[ \t]*\n)*", re.IGNORECASE | re.ASCII)
 
 
 def parse_float(text: str) -> float:
@@ -27,11 +28,11 @@ def parse_float(text: str) -> float:
 
 
 def parse_floats(values: Sequence[str]) -> np.ndarray:
-    """A column of cells as floats (numpy converts, the regex checks each cell); a bad cell
-    is a ValueError with its index in ``args[1]``."""
+    """A column of cells as floats (numpy converts, one regex pass over the joined column
+    checks); a bad cell is a ValueError with its index in ``args[1]``."""
     try:
         out = np.asarray(values, dtype=float)
-        ok = all(map(_NUMBER.fullmatch, (v.strip() for v in values)))
+        ok = _COLUMN.fullmatch("\n".join(values) + "\n") is not None
     except ValueError:
         ok = False
     if ok:

@@ -1,14 +1,26 @@
-"""Output paths: whether a file can be written there, said before anything runs, in one line
+"""Files in and out: whether an output can be written, said before anything runs, in one line
 that names the option (``--record out/s.mcap: cannot write: out is a file, not a
-directory``)."""
+directory``); outputs that appear whole or not at all; inputs read with a size bound.
+
+A whole-or-nothing output (:func:`atomic_output`) is written to a hidden sibling
+(``.NAME.partial-PID.SUFFIX``) and renamed over the target only once complete, as git and
+SQLite do: a full disk, an error or Ctrl-C midway leaves the previous file (if any) untouched
+and no half-written one. Recordings are the exception: they stream (:func:`open_for_writing`)
+so that a killed session keeps what it wrote.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
 from common.errors import UserError
+
+MiB = 1 << 20
 
 
 def check_writable(path: str | Path, what: str) -> Path:
@@ -35,3 +47,72 @@ def open_for_writing(path: str | Path, what: str, mode: str = "w", **kw: Any) ->
         return p.open(mode, **kw)
     except OSError as exc:
         raise UserError(f"{what} {p}: cannot write: {exc.strerror or exc}") from None
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where ``path`` is written until it is complete (same folder, same suffix, so tools
+    that pick a format from the suffix still do)."""
+    p = Path(path)
+    return p.with_name(f".{p.stem}.partial-{os.getpid()}{p.suffix}")
+
+
+def cannot_write(path: str | Path, exc: OSError, what: str = "") -> UserError:
+    """The one-line error for a whole-or-nothing output that could not be written."""
+    return UserError(f"{what + ' ' if what else ''}{path}: cannot write: "
+                     f"{exc.strerror or exc}; nothing was written there")
+
+
+def finish_partial(tmp: Path, path: str | Path, what: str = "") -> None:
+    """Move a complete ``tmp`` (from :func:`partial_path`) onto ``path``."""
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        discard(tmp)
+        raise cannot_write(path, exc, what) from None
+
+
+def discard(tmp: Path) -> None:
+    with contextlib.suppress(OSError):
+        tmp.unlink()
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | Path, what: str, mode: str = "w", **kw: Any) -> Iterator[IO[Any]]:
+    """``with atomic_output("out.csv", "--out", newline="") as f: ...``: the file object of
+    the partial sibling; on a clean exit it is flushed to disk and renamed onto ``path``, on
+    any exception removed. Write errors (a full disk) become a :func:`cannot_write` error."""
+    p = check_writable(path, what)
+    tmp = partial_path(p)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        f = tmp.open(mode, **kw)
+    except OSError as exc:
+        raise cannot_write(p, exc, what) from None
+    try:
+        try:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        finally:
+            f.close()
+    except OSError as exc:
+        discard(tmp)
+        if exc.filename not in (None, str(tmp)):  # the caller's own error (reading an input)
+            raise
+        raise cannot_write(p, exc, what) from None
+    except BaseException:
+        discard(tmp)
+        raise
+    finish_partial(tmp, p, what)
+
+
+def read_bounded(path: str | Path, limit: int) -> bytes:
+    """The bytes of ``path``, read in one bounded call: an input that is larger than
+    ``limit`` (``/dev/zero``, a wrong file) is an OSError (EFBIG) naming the bound, never an
+    unbounded read."""
+    with open(path, "rb") as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        size = f"{limit / MiB:g} MiB" if limit >= MiB else f"{limit} bytes"
+        raise OSError(errno.EFBIG, f"larger than {size}, the limit for this kind of file")
+    return data

@@ -22,11 +22,10 @@ import numpy as np
 
 from common.errors import UserError
 from devices.base import Device, DeviceEvent, DeviceSpec
-from devices.samples import ForceSample
 from interact.channels import events as event_channel
 from interact.channels import samples as sample_channel
 from interact.channels.samples import sample
-from interact.forcelog import CsvOptions, read_force_log
+from interact.forcelog import CsvOptions, ForceLogFeed, scan_force_log
 from interact.recorder import FORMAT, Recording, read_recording
 from interact.router import Route
 from interact.session_config import DeviceEntry, load_session_config
@@ -170,28 +169,16 @@ def plan_from_mcap(path: str | Path) -> ReplayPlan:
 
 # -- CSV force logs -------------------------------------------------------------------------
 def plan_from_csv(path: str | Path, cfg: SimConfig, n_characters: int, opts: CsvOptions,
-                  tail_s: float = 5.0) -> ReplayPlan:
-    """One replay device that applies each row of the log until the next."""
+                  tail_s: float = 5.0, until_s: float | None = None) -> ReplayPlan:
+    """One replay device that applies each row of the log until the next; ``until_s``: the
+    replay ends then, so the rows after it are neither checked nor read."""
     p = Path(path)
-    log = read_force_log(p, opts)
-    t, force, torque, point = log.t, log.force, log.torque, log.point
-    due = np.round(t * 1e9).astype(np.int64)
-    key = "point_world" if opts.point_frame == "world" else "point_body"
-    samples = []
-    for k in range(len(t)):
-        extras: dict[str, Any] = {"row": k}
-        if point is not None:
-            extras[key] = point[k].tolist()
-        row = ForceSample(t_arrival_ns=int(due[k]), t_device=float(t[k]), seq=k + 1,
-                          force=force[k], torque=torque[k], extras=extras)
-        samples.append(sample_channel.message(row, None))
+    log = scan_force_log(p, opts, until_s)  # every row it will apply, checked, not kept
     route = replace(opts.route, frame=opts.frame, hold_s=0.0,
                     torque=log.has_torque or opts.route.torque)
     if route.character >= n_characters:
         raise UserError(f"--character {route.character}: the world has {n_characters} "
                         "character(s)")
-    url = f"csv://{p}"
-    feed = ReplayFeed(name=url, url=url, kind="force", samples=samples, due_ns=due,
-                      info={"driver": "csv", "model": p.name})
-    return ReplayPlan(cfg, n_characters, [DeviceEntry(url, route, feed=feed)], None, [],
-                      f"replay of {p}", None, default_duration=float(t[-1]) + tail_s)
+    feed = ForceLogFeed(str(p), opts, until_s)
+    return ReplayPlan(cfg, n_characters, [DeviceEntry(feed.url, route, feed=feed)], None, [],
+                      f"replay of {p}", None, default_duration=log.t_last + tail_s)

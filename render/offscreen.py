@@ -13,7 +13,7 @@ import moderngl
 import numpy as np
 
 from common.errors import UserError
-from common.files import cannot_write, discard, finish_partial, partial_path
+from common.paths import cannot_write, discard, finish_partial, partial_path
 from render.camera import Camera
 from render.renderer import Renderer
 from render.scene import Scene
@@ -167,7 +167,7 @@ def save_png(path: str | Path, image: np.ndarray) -> None:
 class VideoWriter:
     """MP4 (H.264, yuv420p) through the ffmpeg binary that imageio-ffmpeg ships.
 
-    Written to a partial sibling (common.files) and renamed on :meth:`close`, so a failed
+    Written to a partial sibling (common.paths) and renamed on :meth:`close`, so a failed
     render never leaves a broken video nor replaces a good one; :meth:`abort` discards it.
     An output ffmpeg cannot write is one line (:class:`UserError`), never a broken pipe.
     """

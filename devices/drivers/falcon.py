@@ -41,7 +41,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from common.files import MiB, read_bounded
+from common.paths import MiB, read_bounded
 from devices import usbio
 from devices.base import Device, DeviceSpec, Option, UsbId
 from devices.drivers import falcon_kinematics as kin

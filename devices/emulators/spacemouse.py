@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from common.files import MiB, read_bounded
+from common.paths import MiB, read_bounded
 from devices.emulators.hidfake import FakeHidApi, FakeHidInterface
 from devices.errors import DeviceOptionError
 

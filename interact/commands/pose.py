@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
-from common.files import atomic_output
+from common.paths import atomic_output
 from interact.commands.keyframes import add_keyframes_option
 
 
@@ -95,5 +95,5 @@ def write_poses(path: Path, joints: list[str], t: np.ndarray, ids: np.ndarray,
     header = ["t", "id"] + [f"{j}.{c}" for j in joints for c in "wxyz"]
     body = np.column_stack([t, ids, poses.reshape(len(poses), -1)])
     fmt = ["%.4f", "%d"] + ["%.6g"] * (body.shape[1] - 2)
-    with atomic_output(path) as f:
+    with atomic_output(path, "--out") as f:
         np.savetxt(f, body, fmt=fmt, delimiter=",", header=",".join(header), comments="")

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
+from interact.commands import check_number
 from interact.commands.run import add_session_arguments, finish, status_printer
+
+MAX_SPEED = 1000.0  # x real time: beyond it a 1 ms step is paced below a microsecond
 
 DESCRIPTION = """\
 Re-feed recorded device samples at their recorded times into a fresh world, on the
@@ -25,7 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", metavar="FILE", help="FILE.mcap (ours) or FILE.csv (a force log)")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--speed", type=float, default=1.0, metavar="X",
-                       help="X times real time (default 1)")
+                       help=f"X times real time (default 1, at most {MAX_SPEED:g}; "
+                            "--as-fast-as-possible for no pacing)")
     speed.add_argument("--as-fast-as-possible", action="store_true")
     p.add_argument("--out", metavar="TRAJ.csv", help="write the trajectory CSV "
                                                      "(the columns of 'interact simulate')")
@@ -94,10 +97,10 @@ def run(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.is_file():
         raise UserError(f"{path}: no such file")
-    if not args.as_fast_as_possible and not (math.isfinite(args.speed) and args.speed > 0):
-        raise UserError(f"--speed {args.speed:g}: must be > 0")
-    if args.duration is not None and not args.duration > 0:
-        raise UserError(f"--duration {args.duration:g}: must be > 0")
+    if not args.as_fast_as_possible:
+        check_number("--speed", args.speed, above=0, at_most=MAX_SPEED)
+    check_number("--duration", args.duration, above=0)
+    check_number("--tail", args.tail, at_least=0)
     if args.record:
         check_writable(args.record, "--record")
     if _is_mcap(path):
@@ -109,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         opts = CsvOptions(columns=parse_pairs(args.columns, "--columns"),
                           units=parse_pairs(args.units, "--units"), frame=args.frame,
                           point_frame=args.point_frame, route=_route(args), t0=args.t0)
-        plan = plan_from_csv(path, cfg, args.characters, opts, tail_s=args.tail)
+        plan = plan_from_csv(path, cfg, args.characters, opts, tail_s=args.tail,
+                             until_s=args.duration)
     duration = args.duration if args.duration is not None else plan.default_duration
     ticks = plan.ticks
     if args.duration is not None:

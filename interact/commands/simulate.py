@@ -6,7 +6,7 @@ import argparse
 from dataclasses import replace
 
 from common.errors import UserError
-from common.files import atomic_output
+from common.paths import atomic_output
 from interact.commands import check_number
 
 
@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     cfg, world = build_world(args)
     every = max(1, int(round(1.0 / (args.rate * world.dt))))
     if args.out:
-        with atomic_output(args.out, newline="") as out:  # whole, or the old file untouched
+        with atomic_output(args.out, "--out", newline="") as out:  # whole, or the old file kept
             writer = TrajectoryWriter(out)
             summary = scenario.run(
                 world, args.duration, every,

@@ -77,6 +77,9 @@ def _with_cell(path, row: int, column: str, value: str, out) -> None:
     (["devices", "read", "mock://sine?rate=nan", "--count", "1"], "rate=nan: must be finite"),
     (["run", "--headless", "--sim-clock", "--duration", "0.1",
       "--device", "mock://constant#h=99"], "route h=99: outside the body (0 to 1.5 m"),
+    (["replay", "f.csv", "--duration", "inf"], "--duration inf: must be finite"),
+    (["replay", "f.csv", "--tail", "inf"], "--tail inf: must be finite"),
+    (["replay", "f.csv", "--speed", "1e300"], "--speed 1e+300: must be <= 1000"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
 def test_an_ordinary_mistake_is_one_line(here, capsys, argv, expected):
     one_line_error(capsys, argv, expected)
@@ -162,7 +165,7 @@ def test_simulate_out_on_a_full_disk_keeps_the_previous_file_whole(here):
                        timeout=120, preexec_fn=_fill_disk_at(20_000))
     assert r.returncode == 2, r.stderr
     assert r.stderr.strip().splitlines() == [
-        "interact: error: t.csv: cannot write: File too large; nothing was written there"]
+        "interact: error: --out t.csv: cannot write: File too large; nothing was written there"]
     assert (here / "t.csv").read_bytes() == before
     assert sorted(p.name for p in here.iterdir()) == ["f.csv", "header.csv", "t.csv"]
 
@@ -176,3 +179,14 @@ def test_files_a_device_url_names_are_read_with_a_size_bound(here, capsys, url, 
     """``file=/dev/zero`` grew ~800 MB/s and ignored Ctrl-C; the emulators' firmware and
     capture files reached 1.8 GB in 4 s."""
     one_line_error(capsys, ["devices", "read", url, "--count", "1"], expected)
+
+
+@pytest.mark.parametrize("log, expected", [
+    ("t,fx,fy,fz\n0,0,0,1_0\n", "line 2: column fz: '1_0' is not a number"),  # was 10 N
+    ("t,fx,fy,fz,fz\n0,0,0,1,2\n", "line 1: column 'fz' appears more than once"),
+])
+def test_a_force_log_cell_or_column_that_is_not_what_it_seems_is_refused(here, capsys, log,
+                                                                          expected):
+    (here / "log.csv").write_text(log)
+    one_line_error(capsys, ["replay", "log.csv", "--as-fast-as-possible", "--headless"],
+                   f"log.csv: {expected}")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from common.errors import UserError
+from devices import SimClock
 from interact.forcelog import CsvOptions
 from interact.recorder import read_recording
 from interact.replay import plan_from_csv
@@ -104,11 +105,17 @@ def test_csv_units_columns_and_frames(tmp_path, cfg):
         columns={"t": "time", "fx": "Fx", "fy": "Fy", "fz": "Fz", "px": "X", "py": "Y",
                  "pz": "Z"}, units={"time": "ms", "force": "kN", "length": "mm"},
         point_frame="body"))
-    fa, fb = a.devices[0].feed, b.devices[0].feed
-    assert list(fa.due_ns) == list(fb.due_ns) == [500_000_000, 750_000_000]
-    for sa, sb in zip(fa.samples, fb.samples, strict=True):
-        np.testing.assert_allclose(sa["force"], sb["force"])
-        np.testing.assert_allclose(sa["extras"]["point_body"], sb["extras"]["point_body"])
+    got = []
+    for plan in (a, b):  # each log's replay device, on a simulated clock past its end
+        clock = SimClock(1_000_000_000)
+        with plan.devices[0].feed(clock) as dev:
+            got.append(dev.poll())
+    sa, sb = got
+    assert [s.t_arrival_ns for s in sa] == [s.t_arrival_ns for s in sb] == [500_000_000,
+                                                                            750_000_000]
+    for x, y in zip(sa, sb, strict=True):
+        np.testing.assert_allclose(x.force, y.force)
+        np.testing.assert_allclose(x.extras["point_body"], y.extras["point_body"])
     assert a.devices[0].route.hold_s == 0.0  # a log's rows hold until the next row
     assert a.default_duration == pytest.approx(5.75)
 
@@ -137,3 +144,52 @@ def test_replay_refuses_a_bad_log_as_one_line(tmp_path, cli):
     assert r.stderr.strip() == (f"interact: error: {log}: line 4: column fx: 'x' is not a "
                                 "number")
     assert not out.exists()
+
+
+def _write_log(path, rows: int, period_s: float, tail: str = "") -> None:
+    t = np.arange(rows) * period_s
+    a = np.column_stack([t, np.zeros(rows), np.zeros(rows), np.full(rows, -20.0)])
+    np.savetxt(path, a, fmt=["%.6f", "%g", "%g", "%g"], delimiter=",", header="t,fx,fy,fz",
+               comments="")
+    if tail:
+        with open(path, "a") as f:
+            f.write(tail)
+
+
+def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
+    """``interact ARGV`` in a child; its exit code and peak resident memory (MB)."""
+    import subprocess
+    import sys
+
+    code = ("import resource, sys\nfrom interact.cli import main\n"
+            f"rc = main({argv!r})\n"
+            "print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+    r = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
+                       timeout=300)
+    rc, mb = r.stdout.split()[-2:]
+    return int(rc), float(mb)
+
+
+def test_a_long_csv_log_replays_in_bounded_memory(tmp_path):
+    """Issue 12: a 1 M-row log took 1.45 GB (10 M rows 13.9 GB): every row became a dict
+    before anything ran. Now the log is streamed: 150,000 rows (1.5 s at 100 kHz, every one
+    delivered to the session) peak under 200 MB, about what a 1,000-row log takes (~90 MB;
+    the old reader took ~220 MB more for these rows)."""
+    _write_log(tmp_path / "long.csv", 150_000, 1e-5)
+    rc, peak = _peak_rss_mb(["replay", "long.csv", "--as-fast-as-possible", "--headless",
+                             "--quiet", "--tail", "0"], tmp_path)
+    assert rc == 0 and peak < 200, peak
+
+
+def test_a_replay_reads_only_the_rows_it_replays(tmp_path, capsys):
+    """With --duration the rows after the end are neither checked nor read (the time a
+    replay takes follows what it replays, not the file's size): a bad row after 1 s stops a
+    whole replay but not a one-second one."""
+    from interact.cli import main
+
+    _write_log(tmp_path / "log.csv", 150_001, 1e-5, tail="3.0,0,0,oops\n")
+    assert main(["replay", str(tmp_path / "log.csv"), "--as-fast-as-possible", "--headless",
+                 "--quiet", "--duration", "1"]) == 0
+    assert main(["replay", str(tmp_path / "log.csv"), "--as-fast-as-possible", "--headless",
+                 "--quiet"]) == 2
+    assert "line 150003: column fz: 'oops' is not a number" in capsys.readouterr().err
