@@ -90,8 +90,9 @@ class UsbId:
     """A USB vendor and product id that a driver serves, and the model's name."""
 
     vid: int
-    pid: int
+    pid: int | None  # None: every product of this vendor
     name: str
+    url: str | None = None  # the URL that opens it, where its port is not the driver's target
 
 
 @dataclass

@@ -15,10 +15,11 @@ from devices.errors import DeviceError
 @dataclass(frozen=True)
 class KnownDevice:
     vid: int
-    pid: int
+    pid: int | None  # None: every product of this vendor
     name: str
     scheme: str
     bus: str  # "serial", "hid" or "usb": how the driver talks to it
+    url: str | None = None  # the URL when it is not SCHEME://(port | serial | index)
 
 
 @functools.cache
@@ -33,14 +34,15 @@ def known_devices() -> tuple[KnownDevice, ...]:
             cls = driver_class(scheme)
         except DeviceError:
             continue
-        out += [KnownDevice(u.vid, u.pid, u.name, scheme, cls.BUS) for u in cls.USB_IDS]
+        out += [KnownDevice(u.vid, u.pid, u.name, scheme, cls.BUS, u.url) for u in cls.USB_IDS]
     return tuple(out)
 
 
 def known(vid: int | None, pid: int | None) -> KnownDevice | None:
     if vid is None or pid is None:
         return None
-    return next((d for d in known_devices() if (d.vid, d.pid) == (vid, pid)), None)
+    return (next((d for d in known_devices() if (d.vid, d.pid) == (vid, pid)), None)
+            or next((d for d in known_devices() if (d.vid, d.pid) == (vid, None)), None))
 
 
 def serial_ports() -> list[dict[str, Any]]:
@@ -53,7 +55,8 @@ def serial_ports() -> list[dict[str, Any]]:
         out.append({"device": p.device, "vid": p.vid, "pid": p.pid,
                     "serial_number": p.serial_number, "description": p.description,
                     "known_as": k.name if k else None,
-                    "url": f"{k.scheme}://{p.device}" if k and k.bus == "serial" else None})
+                    "url": (k.url or f"{k.scheme}://{p.device}") if k and k.bus == "serial"
+                    else None})
     return out
 
 
@@ -119,13 +122,15 @@ def udev_rules() -> str:
         "",
     ]
     for d in known_devices():
-        ids = f'ATTRS{{idVendor}}=="{d.vid:04x}", ATTRS{{idProduct}}=="{d.pid:04x}"'
+        ids = f'ATTRS{{idVendor}}=="{d.vid:04x}"'
+        if d.pid is not None:
+            ids += f', ATTRS{{idProduct}}=="{d.pid:04x}"'
         lines.append(f"# {d.name} ({d.scheme}://)")
         lines.append(f'SUBSYSTEM=="usb", {ids}, TAG+="uaccess", MODE="0660", GROUP="plugdev"')
         if d.bus == "hid":
             lines.append(f'KERNEL=="hidraw*", {ids}, TAG+="uaccess", MODE="0660", '
                          'GROUP="plugdev"')
-        if d.bus == "serial":
+        if d.bus == "serial":  # ModemManager probing the port breaks handshakes: keep it off
             lines.append(f'SUBSYSTEM=="tty", {ids}, TAG+="uaccess", MODE="0660", '
-                         'GROUP="dialout"')
+                         'GROUP="dialout", ENV{ID_MM_DEVICE_IGNORE}="1"')
     return "\n".join(lines) + "\n"

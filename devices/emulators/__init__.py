@@ -13,6 +13,7 @@ EMULATORS: dict[str, str] = {
     "ati-netft": "devices.emulators.ati_netft:NetFTEmulator",
     "line": "devices.emulators.line:LineEmulator",
     "diy-handle": "devices.emulators.diy_handle:DIYHandleEmulator",
+    "inverse3": "devices.emulators.inverse3:Inverse3Emulator",
 }
 
 

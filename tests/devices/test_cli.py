@@ -61,6 +61,11 @@ def test_udev_rules_shipped_match_and_cover_every_id(capsys):
                      ("0403", "cb48"), ("04d8", "000a")]:
         assert f'ATTRS{{idVendor}}=="{vid}", ATTRS{{idProduct}}=="{pid}"' in shipped
     assert 'KERNEL=="hidraw*", ATTRS{idVendor}=="08f7"' in shipped
+    # the haptic handles labs own: Touch and Force Dimension by vendor, the Inverse3's Teensy
+    assert 'SUBSYSTEM=="tty", ATTRS{idVendor}=="2988", TAG' in shipped
+    assert 'SUBSYSTEM=="usb", ATTRS{idVendor}=="1451", TAG' in shipped
+    assert ('SUBSYSTEM=="tty", ATTRS{idVendor}=="16c0", ATTRS{idProduct}=="0483", TAG+="uaccess", '
+            'MODE="0660", GROUP="dialout", ENV{ID_MM_DEVICE_IGNORE}="1"') in shipped
 
 
 def _error(argv):
