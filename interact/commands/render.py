@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from pathlib import Path
 
 from common.errors import UserError
+from common.progress import Progress
 from interact.commands.keyframes import add_keyframes_option
 
 
@@ -28,10 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", metavar="FILE", help="trajectory CSV or session recording (.mcap)")
     p.add_argument("--out", metavar="VIDEO.mp4|DIR/",
                    help="output video (.mp4 .mkv .mov .avi) or folder (default: FILE.mp4)")
-    p.add_argument("--size", default="1280x720", metavar="WxH")
-    p.add_argument("--fps", type=float, default=60.0)
+    p.add_argument("--size", default="1280x720", metavar="WxH",
+                   help="frame size in pixels (default 1280x720)")
+    p.add_argument("--fps", type=float, default=60.0,
+                   help="frames per second of the video (default 60)")
     p.add_argument("--speed", type=float, default=1.0, metavar="X",
-                   help="playback speed (0.25: four times slower)")
+                   help="playback speed, times real time (0.25: four times slower)")
     p.add_argument("--camera", metavar="SPEC", help="camera placement (see above)")
     p.add_argument("--samples", type=int, default=4, metavar="N",
                    help="multisample anti-aliasing samples (0: off, faster)")
@@ -42,6 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "this)")
     p.add_argument("--rest-pose", action="store_true",
                    help="draw the rigid body in the skeleton's rest pose, without keyframes")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or lines")
     p.set_defaults(func=run)
 
 
@@ -72,11 +75,11 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--out {args.out}: cannot create the folder: {exc.strerror}"
                             ) from None
     start = time.perf_counter()
-    tty = sys.stderr.isatty()
+    bar = Progress(None, "render", unit="frames", quiet=args.quiet)
 
     def progress(done: int, total: int) -> None:
-        if tty and (done % 30 == 0 or done == total):
-            print(f"\rrendering frame {done}/{total}", end="", file=sys.stderr, flush=True)
+        bar.total = total
+        bar.set(done)
 
     if args.compare:
         a, b = (resolve_set(f) for f in (args.keyframes, args.compare))
@@ -92,8 +95,7 @@ def run(args: argparse.Namespace) -> int:
 
     n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
                           pose_fn=poser(), samples=args.samples, progress=progress)
-    if tty:
-        print(file=sys.stderr)
+    bar.close()
     elapsed = time.perf_counter() - start
     shown = f"{len(traj.ids) // 2} character(s), two sets" if args.compare else \
         f"{len(traj.ids)} character(s)"

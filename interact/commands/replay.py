@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from interact.commands import check_number
 from interact.commands.run import add_session_arguments, finish, status_printer
@@ -29,13 +30,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     speed.add_argument("--speed", type=float, default=1.0, metavar="X",
                        help=f"X times real time (default 1, at most {MAX_SPEED:g}; "
                             "--as-fast-as-possible for no pacing)")
-    speed.add_argument("--as-fast-as-possible", action="store_true")
+    speed.add_argument("--as-fast-as-possible", action="store_true",
+                       help="no pacing: as fast as the machine steps (prints the speed)")
     p.add_argument("--out", metavar="TRAJ.csv", help="write the trajectory CSV "
                                                      "(the columns of 'interact simulate')")
     add_session_arguments(p)
     csv = p.add_argument_group("CSV force logs")
     csv.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
-    csv.add_argument("--characters", type=int, default=1, metavar="N")
+    csv.add_argument("--characters", type=int, default=1, metavar="N",
+                     help="characters in the world (default 1)")
     csv.add_argument("--character", type=int, default=0, metavar="I",
                      help="the character pushed (default 0)")
     csv.add_argument("--columns", default="", metavar="OURS=THEIRS,...",
@@ -54,7 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     csv.add_argument("--t0", default="file", choices=("file", "first"),
                      help="'first' shifts time so the first row is at 0")
     csv.add_argument("--tail", type=float, default=5.0, metavar="S",
-                     help="keep simulating this long after the last row (default 5)")
+                     help="seconds simulated after the last row (default 5)")
     p.set_defaults(func=run)
 
 
@@ -128,9 +131,16 @@ def run(args: argparse.Namespace) -> int:
         return finish(run_windowed(opts, live=False, keyframes=args.keyframes), args.quiet)
     check = StateCheck(plan.recording) if plan.recording is not None else None
     feedback = FeedbackCheck(plan.recording) if plan.recording is not None else None
-    result = run_session(opts, on_status=status_printer(args.quiet),
+    bar, on_status = None, status_printer(args.quiet)
+    if args.as_fast_as_possible:  # no pacing: the loop rate says nothing, the speed does
+        total = ticks * plan.cfg.world.dt if ticks is not None else duration
+        bar, on_status = speed_progress(total, args.quiet)
+    result = run_session(opts, on_status=on_status,
                          on_sample=check.add if check else None,
                          on_tick=feedback.tick if feedback and feedback.ref else None)
+    if bar is not None:
+        sim_s = result.sim_time if result else 0.0
+        bar.close(_speed(sim_s, bar.elapsed_s), done=round(sim_s))
     code = finish(result, args.quiet)
     if check is not None and not args.quiet and check.compared:
         print(f"replayed state vs recorded: {check.compared} samples compared, max |dr| "
@@ -141,6 +151,23 @@ def run(args: argparse.Namespace) -> int:
     if args.out and code == 0 and not args.quiet:
         print(f"wrote {args.out}")
     return code
+
+
+def _speed(sim_s: float, wall_s: float) -> str:
+    return f"{sim_s / max(wall_s, 1e-9):.1f}x real time"
+
+
+def speed_progress(total_s: float | None, quiet: bool):
+    """A progress bar over the simulated seconds, with the replay's speed (× real time)."""
+    from common.progress import Progress
+
+    bar = Progress(round(total_s) if total_s else None, "replay", unit="s simulated",
+                   quiet=quiet)
+
+    def show(s: dict[str, Any]) -> None:
+        bar.set(round(s["sim_time"]), note=_speed(s["sim_time"], bar.elapsed_s))
+
+    return bar, show
 
 
 class StateCheck:
