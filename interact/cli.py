@@ -46,7 +46,27 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    _plain_help(parser)
     return parser
+
+
+def _plain(text: str | None) -> str | None:
+    """Help as a terminal shows it: the docstrings' reST literals (double backticks) bare."""
+    return None if text is None else text.replace("``", "")
+
+
+def _plain_help(parser: argparse.ArgumentParser) -> None:
+    """Every parser below ``parser``: help texts plain, and a description (its one-line help
+    when the command gave none), so ``interact X Y --help`` always says what Y does."""
+    parser.description = _plain(parser.description)
+    for action in parser._actions:
+        action.help = _plain(action.help)
+        if isinstance(action, argparse._SubParsersAction):
+            helps = {a.dest: a.help for a in action._choices_actions}
+            for name, child in action.choices.items():
+                if not child.description:
+                    child.description = helps.get(name)
+                _plain_help(child)
 
 
 def main(argv: list[str] | None = None) -> int:

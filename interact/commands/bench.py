@@ -19,29 +19,37 @@ from interact.commands.keyframes import add_keyframes_option
 Option = tuple[str, dict] | Callable[[argparse.ArgumentParser], None]
 TARGETS: dict[str, tuple[str, str, tuple[Option, ...]]] = {
     "sim": ("sim.bench", "physics + controller steps per second vs bare mujoco.mj_step", (
-        ("--seconds", {"type": float, "default": 1.0, "help": "time per measurement"}),
+        ("--seconds", {"type": float, "default": 1.0, "metavar": "S",
+                       "help": "seconds per measurement"}),
     )),
     "pose": ("sim.keyframes_bench", "keyframe poses per second for 1, 100, 1000 characters", (
-        ("--seconds", {"type": float, "default": 0.5, "help": "time per measurement"}),
+        ("--seconds", {"type": float, "default": 0.5, "metavar": "S",
+                       "help": "seconds per measurement"}),
         add_keyframes_option,
     )),
     "render": ("render.bench", "frames per second for 1, 100, 1000 characters at 1280x720", (
-        ("--seconds", {"type": float, "default": 2.0, "help": "time per character count"}),
-        ("--size", {"default": "1280x720", "metavar": "WxH"}),
-        ("--samples", {"type": int, "default": 0, "help": "MSAA samples (live view: 0)"}),
-        ("--counts", {"default": "1,100,1000", "metavar": "N,N,..."}),
+        ("--seconds", {"type": float, "default": 2.0, "metavar": "S",
+                       "help": "seconds per character count"}),
+        ("--size", {"default": "1280x720", "metavar": "WxH", "help": "frame size in pixels"}),
+        ("--samples", {"type": int, "default": 0, "metavar": "N",
+                        "help": "MSAA samples per pixel (live view: 0)"}),
+        ("--counts", {"default": "1,100,1000", "metavar": "N,N,...",
+                       "help": "character counts measured"}),
     )),
     "devices": ("devices.bench", "frames decoded per second per device protocol", (
-        ("--frames", {"type": int, "default": 50_000, "help": "frames per protocol"}),
-        ("--chunk", {"type": int, "default": 4096, "help": "bytes per read"}),
+        ("--frames", {"type": int, "default": 50_000, "metavar": "N",
+                       "help": "frames decoded per protocol"}),
+        ("--chunk", {"type": int, "default": 4096, "metavar": "BYTES", "help": "bytes per read"}),
     )),
     "haptics": ("interact.bench_haptics", "coupling cost per step, Falcon kinematics per "
                 "sample, HID/serial handle decoders", (
-                    ("--seconds", {"type": float, "default": 0.5, "help": "time per measurement"}),
+                    ("--seconds", {"type": float, "default": 0.5, "metavar": "S",
+                                   "help": "seconds per measurement"}),
                 )),
     "loop": ("interact.bench_loop", "the 1 kHz loop's timing and device-to-world latency, idle "
              "and while rendering", (
-                 ("--seconds", {"type": float, "default": 10.0, "help": "time per run"}),
+                 ("--seconds", {"type": float, "default": 10.0, "metavar": "S",
+                                  "help": "seconds per run"}),
              )),
 }
 

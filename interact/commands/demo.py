@@ -46,8 +46,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "window: close after S seconds (default: when you close it)")
     p.add_argument("--out", default="out", metavar="DIR",
                    help="headless: where demo.mp4/png go")
-    p.add_argument("--size", default="1280x720", help="headless video size WIDTHxHEIGHT")
-    p.add_argument("--fps", type=float, default=30.0, help="headless video frame rate")
+    p.add_argument("--size", default="1280x720", metavar="WxH",
+                   help="headless video size in pixels (default 1280x720)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="headless video frames per second (default 30)")
     p.add_argument("--no-video", action="store_true",
                    help="headless: only simulate and summarise")
     add_keyframes_option(p)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 import time
 
@@ -24,9 +25,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp = actions.add_parser("read", help="print samples from a device URL or device file")
     rp.add_argument("url", metavar="URL",
                     help="e.g. bota:///dev/ttyUSB0, mock://sine, configs/devices/bota.toml")
-    rp.add_argument("--count", "-n", type=int, default=None, help="stop after N samples")
-    rp.add_argument("--seconds", "-s", type=float, default=None, help="stop after S seconds")
-    rp.add_argument("--timeout", type=float, default=5.0,
+    rp.add_argument("--count", "-n", type=int, default=None, metavar="N",
+                    help="stop after N samples")
+    rp.add_argument("--seconds", "-s", type=float, default=None, metavar="S",
+                    help="stop after S seconds")
+    rp.add_argument("--timeout", type=float, default=5.0, metavar="S",
                     help="fail when a connected device sends nothing for S seconds (default 5)")
     rp.add_argument("--json", action="store_true", help="one JSON object per sample")
     rp.add_argument("--tare", action="store_true", help="tare before printing")
@@ -119,6 +122,7 @@ def _read(args: argparse.Namespace) -> int:
     check_number("--seconds", args.seconds, above=0)
     check_number("--timeout", args.timeout, above=0)
     dev = devices.create(args.url)
+    signal.signal(signal.SIGTERM, _interrupt)  # kill: the same counters line as Ctrl-C
     dev.open()
     t0 = dev.opened_ns
     n = 0
@@ -147,10 +151,18 @@ def _read(args: argparse.Namespace) -> int:
         pass
     finally:
         dev.close()
+        # samples = what was printed; received = what the device delivered (more may be
+        # queued when --count stops the printing)
+        seen = dev.counters.as_dict()
+        seen = {"samples": n, "received": seen.pop("samples"), **seen}
         counters = " ".join(f"{k}={v:.1f}" if isinstance(v, float) else f"{k}={v}"
-                            for k, v in dev.counters.as_dict().items() if v is not None)
+                            for k, v in seen.items() if v is not None)
         print(f"# {dev.url}: {counters}", file=sys.stderr)
     return 0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def _udev(args: argparse.Namespace) -> int:

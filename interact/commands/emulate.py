@@ -20,13 +20,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="per-frame fault probabilities, e.g. garbage=0.01,bad_checksum=0.01,"
                         "truncate=0.01,status=0.01,nan=0.01,range=0.01,hangup_after=5,"
                         "hangup_for=1")
-    p.add_argument("--rate", type=float, default=None, help="frames per second")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="stream frames per second (Hz; default: the device's)")
     p.add_argument("--seed", type=int, default=0, help="fault random seed")
     p.add_argument("--link", default=None, help="path of the pty symlink (serial emulators)")
     p.add_argument("--port", type=int, default=0, help="UDP port (ati-netft; 0 = any free)")
     p.add_argument("-o", "--option", action="append", default=[], metavar="KEY=VALUE",
                    help="emulator option, e.g. axes=6 (optoforce), format=hx711 (line)")
-    p.add_argument("--seconds", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help="stop after S seconds (default: Ctrl-C)")
     p.set_defaults(func=_run)
 
 

@@ -32,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE", help="gltf/bvh: write here (.glb or .gltf; .bvh)")
     p.add_argument("--character", type=int, metavar="I", help="only character I "
                    "(its id in the file; BVH default: the first)")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--fps", type=float, default=30.0,
+                   help="frames per second of the clip (default 30)")
     add_keyframes_option(p)
     p.add_argument("--csv", metavar="DIR", help="a recording's channels as CSV files here")
     p.set_defaults(func=run)

@@ -22,8 +22,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "correspondence function (paper §5.2).")
     add_keyframes_option(p)
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--at", metavar="SPEC", help='"theta_x=...,theta_z=...,d_x=...,d_z=...,'
-                      'b=NAME": angles in radians; omitted coordinates take their defaults')
+    what.add_argument("--at", metavar="SPEC", help='"theta_x=DEG,theta_z=DEG,d_x=M,d_z=M,'
+                      'b=NAME": coordinates in the units keyframes list prints (angles in '
+                      'degrees); omitted ones take their defaults')
     what.add_argument("--trajectory", metavar="TRAJ.csv", help="a CSV of interact simulate "
                       "or interact replay")
     p.add_argument("--out", metavar="POSES.csv", help="with --trajectory: write t,id and "
@@ -58,7 +59,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def parse_point(kset, spec: str) -> tuple[np.ndarray, int]:
-    """``"theta_x=0.1,d_z=0.5,b=stand_up"`` -> (q (D,), behaviour index); angles in radians."""
+    """``"theta_x=6,d_z=0.5,b=stand_up"`` -> (q (D,), behaviour index). Values are in the
+    set's own units, as ``keyframes list`` prints them (degrees for angles), never radians."""
     q = kset.hub.copy()
     b = 0
     if not spec.strip():
@@ -84,9 +86,11 @@ def parse_point(kset, spec: str) -> tuple[np.ndarray, int]:
         except ValueError:
             raise UserError(f"--at: {key}={value!r} is not a number") from None
         dim = kset.dims[d]
-        if not math.isfinite(v) or (not dim.periodic and not dim.lo - 1e-9 <= v <= dim.hi + 1e-9):
-            raise UserError(f"--at: {key}={value} is outside [{dim.lo:g}, {dim.hi:g}]")
-        q[d] = float(dim.wrap(v))
+        lo, hi = dim.lo / dim.scale, dim.hi / dim.scale
+        unit = "°" if dim.unit == "deg" else ""
+        if not math.isfinite(v) or (not dim.periodic and not lo - 1e-6 <= v <= hi + 1e-6):
+            raise UserError(f"--at: {key}={value} is outside [{lo:.6g}, {hi:.6g}]{unit}")
+        q[d] = float(dim.wrap(v * dim.scale))
     return q, b
 
 

@@ -43,8 +43,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "configs/paper.toml)")
     p.add_argument("--device", action="append", default=[], metavar="URL",
                    help="a device URL or file, with an optional '#route' (repeatable)")
-    p.add_argument("--characters", type=int, default=1, metavar="N")
-    p.add_argument("--rate", type=float, metavar="HZ", help="loop rate (sets the step 1/HZ)")
+    p.add_argument("--characters", type=int, default=1, metavar="N",
+                   help="characters in the world (default 1)")
+    p.add_argument("--rate", type=float, metavar="HZ",
+                   help="loop rate in Hz (sets the step 1/HZ s)")
     p.add_argument("--sim-clock", action="store_true",
                    help="simulated clock, as fast as possible (mock devices; needs --duration)")
     p.add_argument("--no-realtime", action="store_true",

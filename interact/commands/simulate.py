@@ -23,11 +23,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
     )
     p.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
-    p.add_argument("--characters", type=int, default=1, metavar="N")
-    p.add_argument("--impact", action="append", default=[], metavar="SPEC")
-    p.add_argument("--duration", type=float, default=10.0, metavar="S")
-    p.add_argument("--dt", type=float, metavar="S", help="physics step (default: config)")
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="CSV sample rate")
+    p.add_argument("--characters", type=int, default=1, metavar="N",
+                   help="characters in the world, side by side (default 1)")
+    p.add_argument("--impact", action="append", default=[], metavar="SPEC",
+                   help="a Figure 9 impact \"at=S,force=N|weak|strong,h=M,pos=DEG,dir=DEG\" "
+                        "(repeatable; see the README)")
+    p.add_argument("--duration", type=float, default=10.0, metavar="S",
+                   help="seconds simulated (default 10)")
+    p.add_argument("--dt", type=float, metavar="S",
+                   help="physics step in seconds (default: the config's)")
+    p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
+                   help="CSV rows per second (Hz)")
     p.add_argument("--out", metavar="FILE.csv", help="write the trajectory CSV here")
     p.set_defaults(func=run)
 

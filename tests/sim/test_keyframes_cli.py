@@ -42,16 +42,16 @@ def test_keyframes_list_json_gives_coordinates_and_poses(capsys):
 def test_pose_at_a_point_is_the_interpolated_pose(capsys):
     kset = load_keyframe_set()
     space = PoseSpace(kset)
-    code, out, _ = run(["pose", "--at", "theta_x=0,theta_z=0.61086524,d_x=0,d_z=0.25,"
+    code, out, _ = run(["pose", "--at", "theta_x=0,theta_z=35,d_x=0,d_z=0.25,"  # degrees
                         "b=walk_and_fall"], capsys)
     assert code == 0
     pose = json.loads(out)
     got = np.array([pose[n] for n in kset.skeleton.names])
     want = kset.animation("fall_forward").keys[1].quats  # 35 degrees, at the keyframe
     assert np.abs(np.sum(got * want, axis=-1)).min() > 0.9999
-    code, out, _ = run(["pose", "--at", "theta_z=-1.2,d_z=0.4,b=stand_up"], capsys)
+    code, out, _ = run(["pose", "--at", "theta_z=-70,d_z=0.4,b=stand_up"], capsys)
     q = kset.hub.copy()
-    q[kset.dim("theta_z")], q[kset.dim("d_z")] = -1.2, 0.4
+    q[kset.dim("theta_z")], q[kset.dim("d_z")] = np.radians(-70), 0.4
     want = space.pose(q[None], kset.behavior("stand_up"))[0]
     got = np.array([json.loads(out)[n] for n in kset.skeleton.names])
     np.testing.assert_allclose(got, want, atol=1e-8)
@@ -59,7 +59,7 @@ def test_pose_at_a_point_is_the_interpolated_pose(capsys):
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--at", "theta_y=0.1"], "--at: unknown coordinate 'theta_y'"),
-    (["--at", "theta_z=2"], "--at: theta_z=2 is outside"),
+    (["--at", "theta_z=100"], "--at: theta_z=100 is outside [-90, 90]°"),
     (["--at", "b=dance"], "--at: b=dance: unknown behaviour"),
     (["--at", "d_z=half"], "--at: d_z='half' is not a number"),
     (["--trajectory", "nope.csv"], "--trajectory needs --out"),
