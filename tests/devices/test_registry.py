@@ -185,10 +185,10 @@ def test_drivers_own_their_facts():
     driver's baud option defaults to its BAUD."""
     from devices.discovery import known, known_devices
     from devices.drivers.spacemouse import MODELS, SpaceMouseDevice
-    from devices.registry import BUILTIN, driver_class
+    from devices.registry import BUILTIN, driver_class, schemes
     from devices.serialdevice import SerialDevice
 
-    declared = {(u.vid, u.pid) for s in BUILTIN if s != "mock"
+    declared = {(u.vid, u.pid) for s in schemes() if s != "mock"  # entry points too
                 for u in driver_class(s).USB_IDS}
     assert {(d.vid, d.pid) for d in known_devices()} == declared
     assert {(u.vid, u.pid) for u in SpaceMouseDevice.USB_IDS} == set(MODELS)
