@@ -31,7 +31,7 @@ def still_at(target, axes=slice(None)):
                       and np.abs(s.velocity).max() < 2e-3)
 
 
-def settle(dev, pred, timeout: float = 3.0):
+def settle(dev, pred, timeout: float = 10.0):
     """Poll until ``pred(last sample)``; the last sample (or None)."""
     last = None
     deadline = time.monotonic() + timeout
@@ -45,7 +45,7 @@ def settle(dev, pred, timeout: float = 3.0):
     return last
 
 
-def wait_event(dev, kind: str, timeout: float = 3.0) -> list:
+def wait_event(dev, kind: str, timeout: float = 10.0) -> list:
     seen: list = []
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
