@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from common.errors import UserError
+from interact.loop_snapshot import COUPLED, NO_PROXY, RELEASED, LoopSnapshot
 from interact.process import SessionProcess
 from interact.session import SessionResult
 from interact.session_config import DeviceEntry, SessionOptions
-from interact.snapshot import COUPLED, NO_PROXY, RELEASED, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 MOUSE_URL = "mouse://default"
@@ -52,7 +52,7 @@ def window_available() -> bool:
     return can_open()
 
 
-def status_lines(s: Snapshot, labels: dict[int, str] | None = None) -> list[str]:
+def status_lines(s: LoopSnapshot, labels: dict[int, str] | None = None) -> list[str]:
     """HUD lines: loop rate, lateness, overruns, and each device's state and rate (a
     handle's coupling and the force it is sent). ``labels`` name devices (by index)."""
     lines = [f"loop {s.loop_rate_hz:6.0f} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
@@ -74,20 +74,20 @@ def status_lines(s: Snapshot, labels: dict[int, str] | None = None) -> list[str]
     return lines
 
 
-def render_snapshot(s: Snapshot, labels: dict[int, str] | None = None,
+def render_snapshot(s: LoopSnapshot, labels: dict[int, str] | None = None,
                     hint: list[str] | None = None) -> Any:
     """The renderer's snapshot of ours (render.snapshot.Snapshot); ``hint`` lines go under
     the status lines."""
-    from render.snapshot import Snapshot as RenderSnapshot
+    from render.snapshot import Snapshot
 
     has_proxy = s.proxy_state != NO_PROXY
-    return RenderSnapshot(t=s.sim_time, r=s.r, quat=s.quat, rdot=s.rdot, theta=s.theta,
-                          state=[STATE_NAMES[k] for k in s.state.tolist()],
-                          behavior=[BEHAVIOR_NAMES[k] for k in s.behavior.tolist()],
-                          force=s.force, point=s.point,
-                          proxy=s.proxy[has_proxy] if has_proxy.any() else None,
-                          proxy_radius=s.proxy_radius[has_proxy],
-                          status=status_lines(s, labels) + (hint or []))
+    return Snapshot(t=s.sim_time, r=s.r, quat=s.quat, rdot=s.rdot, theta=s.theta,
+                    state=[STATE_NAMES[k] for k in s.state.tolist()],
+                    behavior=[BEHAVIOR_NAMES[k] for k in s.behavior.tolist()],
+                    force=s.force, point=s.point,
+                    proxy=s.proxy[has_proxy] if has_proxy.any() else None,
+                    proxy_radius=s.proxy_radius[has_proxy],
+                    status=status_lines(s, labels) + (hint or []))
 
 
 def keyframe_poser(keyframes: str | None = None) -> Any:
@@ -139,7 +139,7 @@ class LiveView:
         self.keyframes = LiveKeyframes(keyframes)  # edited, saved and reloaded while it runs
         self.win = Window(size, title=title, builder=SceneBuilder(skeleton=self._skeleton()),
                           poker=poker, visible=visible)
-        self.last: Snapshot | None = None
+        self.last: LoopSnapshot | None = None
         self.drawn: Any = None  # the last render snapshot drawn
         self.slow = False
         self.frames = 0

@@ -18,7 +18,7 @@ from interact.session_config import SessionOptions
 
 def _child_main(opts: SessionOptions, shm_name: str, n_dev: int, commands: Any,
                 results: Any, feeds: dict[str, Any]) -> None:
-    from interact.snapshot import SnapshotBuffer
+    from interact.loop_snapshot import SnapshotBuffer
 
     _die_with_parent()
     if feeds:  # the window's mouse pokes arrive on these queues (devices/drivers/mouse.py feeds)
@@ -59,7 +59,7 @@ class SessionProcess:
     def __init__(self, opts: SessionOptions, feeds: Sequence[str] = ()) -> None:
         import multiprocessing as mp
 
-        from interact.snapshot import SnapshotBuffer
+        from interact.loop_snapshot import SnapshotBuffer
 
         self.opts = opts
         ctx = mp.get_context("spawn")

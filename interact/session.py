@@ -662,7 +662,7 @@ class Session:
                                                              bool)}
         if self.haptics is None:
             return out
-        from interact.snapshot import COUPLED, NO_PROXY, RELEASED
+        from interact.loop_snapshot import COUPLED, NO_PROXY, RELEASED
 
         ids = self.coupled
         c = self.haptics.coupling

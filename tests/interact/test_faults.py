@@ -29,7 +29,7 @@ def _start_emulator(link: str, repo) -> subprocess.Popen:
 
 
 def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
-    """Issue point 3: a Bota sensor (its emulator on a pty, in another process) in a
+    """A Bota sensor (its emulator on a pty, in another process) in a
     real-time session: its forces reach the world; SIGKILL of the emulator does not stop the
     session, the recording marks the gap, and a restarted emulator is reconnected."""
     link = str(tmp_path / "ttyBOTA")

@@ -8,10 +8,10 @@ import time
 import numpy as np
 
 from devices.drivers.mouse import Poke
+from interact.loop_snapshot import SnapshotBuffer
 from interact.process import SessionProcess
 from interact.recorder import read_recording
 from interact.session_config import DeviceEntry, SessionOptions
-from interact.snapshot import SnapshotBuffer
 from sim.state import CharacterState
 
 

@@ -41,7 +41,7 @@ def _wait_recording(rec, seconds: float) -> None:
 
 
 def test_sigkill_loses_at_most_about_100_ms(tmp_path, repo):
-    """Issue point 4: SIGKILL mid-recording leaves a file that reads back to within about
+    """SIGKILL mid-recording leaves a file that reads back to within about
     100 ms of the kill (chunks are closed and flushed every 50 ms)."""
     rec = tmp_path / "killed.mcap"
     p = _live(repo, rec)

@@ -20,8 +20,8 @@ def _states(path):
 
 
 def test_random_impacts_session_replays_identically(tmp_path, cli):
-    """Issue point 1: a mock random-impacts session, recorded, replayed twice: identical
-    trajectories, and the replay's state channel is the recorded one."""
+    """A mock random-impacts session, recorded, replayed twice: identical trajectories,
+    and the replay's state channel is the recorded one."""
     rec = tmp_path / "session.mcap"
     r = cli("run", "--headless", "--sim-clock", "--duration", "5", "--characters", "2",
             "--device", "mock://random-impacts?seed=11&start=0.5&interval=1.5#character=0",
@@ -69,7 +69,7 @@ PUSH = 200.0  # N for 0.1 s on the chest: the sim core's "steps back and stays u
 
 
 def test_csv_single_push_is_the_sims_push(tmp_path, cli, cfg):
-    """Issue point 2: a CSV force log with one push (world frame, point on the chest)
+    """A CSV force log with one push (world frame, point on the chest)
     replays into the push `interact simulate --impact` describes: the character steps back
     with it and stays upright."""
     p = surface_point(cfg.character, 1.0, 0.0)[0] + [0.0, cfg.character.com_height, 0.0]

@@ -28,7 +28,7 @@ def _handle_session(cfg, rec, seconds=2.5, snapshot=None, **kw) -> Session:
 
 def test_a_handle_pushes_the_character_through_its_proxy_and_feels_it(tmp_path, cfg):
     from interact.frontend import render_snapshot, status_lines
-    from interact.snapshot import COUPLED, SnapshotBuffer
+    from interact.loop_snapshot import COUPLED, SnapshotBuffer
 
     rec = tmp_path / "handle.mcap"
     buf = SnapshotBuffer(1, 1)

@@ -1,4 +1,5 @@
-"""The simulation core's required behaviour (issue: simulation core, points 1-7)."""
+"""The simulation core: rigid-body mechanics, weak and strong pushes (steps, falls, stands
+up), the sense of off-axis turns, push height, standing still, many characters, §4.1's θ."""
 
 from __future__ import annotations
 

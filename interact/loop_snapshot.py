@@ -1,10 +1,10 @@
-"""State snapshots in shared memory: how the loop process shows the renderer what is going on.
+"""The loop's state in shared memory: how the loop process shows the renderer what is going on.
 
 The loop writes; any number of readers (the window, a status printer, a benchmark) read
 without ever blocking it. A sequence counter (seqlock) makes reads consistent: the writer
 makes it odd, writes, makes it even; a reader copies and retries if it saw it odd or changed.
 
-What a :class:`Snapshot` holds (world frame, SI): for each of N characters ``r``, ``rdot``,
+What a :class:`LoopSnapshot` holds (world frame, SI): for each of N characters ``r``, ``rdot``,
 ``theta``, ``theta_dot``, ``quat`` (w, x, y, z, world-from-S_r), ``state`` and ``behavior``
 (indices into sim.state.STATE_NAMES / BEHAVIOR_NAMES), the external ``force`` acting on it
 and its application ``point``; for each of D devices whether it is ``connected``, its sample
@@ -57,7 +57,7 @@ _HEAD_I, _HEAD_F = 8, 4
 
 
 @dataclass
-class Snapshot:
+class LoopSnapshot:
     tick: int
     sim_time: float
     loop_rate_hz: float
@@ -164,7 +164,7 @@ class SnapshotBuffer:
         self._hi[0] += 1
 
     # -- reader -------------------------------------------------------------------------
-    def read(self, retries: int = 1000) -> Snapshot | None:
+    def read(self, retries: int = 1000) -> LoopSnapshot | None:
         """A consistent copy, or None if the writer has published nothing yet."""
         hi = self._hi
         for _ in range(retries):
@@ -183,7 +183,7 @@ class SnapshotBuffer:
                     status = json.loads(raw) if raw else {}
                 except ValueError:
                     status = {}
-                return Snapshot(tick=int(head[1]), sim_time=float(hf[0]),
+                return LoopSnapshot(tick=int(head[1]), sim_time=float(hf[0]),
                                 loop_rate_hz=float(hf[1]), lateness_p99_us=float(hf[2]),
                                 overruns=int(head[5]), paused=bool(head[4]),
                                 running=bool(head[7]), status=status, **arrays)
