@@ -76,34 +76,53 @@ def discard(tmp: Path) -> None:
         tmp.unlink()
 
 
+class PartialFile:
+    """An output written whole or not at all: :attr:`file` is the partial sibling;
+    :meth:`commit` flushes it to disk and renames it onto the target, :meth:`discard`
+    removes it. Write errors (a full disk) become a :func:`cannot_write` error."""
+
+    def __init__(self, path: str | Path, what: str, mode: str = "w", **kw: Any) -> None:
+        self.path = check_writable(path, what)
+        self.what = what
+        self.tmp = partial_path(self.path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.file: IO[Any] = self.tmp.open(mode, **kw)
+        except OSError as exc:
+            raise cannot_write(self.path, exc, what) from None
+
+    def commit(self) -> None:
+        try:
+            self.file.flush()
+            os.fsync(self.file.fileno())
+            self.file.close()
+        except OSError as exc:
+            self.discard()
+            raise cannot_write(self.path, exc, self.what) from None
+        finish_partial(self.tmp, self.path, self.what)
+
+    def discard(self) -> None:
+        with contextlib.suppress(OSError):
+            self.file.close()
+        discard(self.tmp)
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | Path, what: str, mode: str = "w", **kw: Any) -> Iterator[IO[Any]]:
-    """``with atomic_output("out.csv", "--out", newline="") as f: ...``: the file object of
-    the partial sibling; on a clean exit it is flushed to disk and renamed onto ``path``, on
-    any exception removed. Write errors (a full disk) become a :func:`cannot_write` error."""
-    p = check_writable(path, what)
-    tmp = partial_path(p)
+    """``with atomic_output("out.csv", "--out", newline="") as f: ...``: a
+    :class:`PartialFile` committed on a clean exit, discarded on any exception."""
+    out = PartialFile(path, what, mode, **kw)
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        f = tmp.open(mode, **kw)
+        yield out.file
     except OSError as exc:
-        raise cannot_write(p, exc, what) from None
-    try:
-        try:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        finally:
-            f.close()
-    except OSError as exc:
-        discard(tmp)
-        if exc.filename not in (None, str(tmp)):  # the caller's own error (reading an input)
+        out.discard()
+        if exc.filename not in (None, str(out.tmp)):  # the caller's own error (an input)
             raise
-        raise cannot_write(p, exc, what) from None
+        raise cannot_write(out.path, exc, what) from None
     except BaseException:
-        discard(tmp)
+        out.discard()
         raise
-    finish_partial(tmp, p, what)
+    out.commit()
 
 
 def read_bounded(path: str | Path, limit: int) -> bytes:
@@ -116,3 +135,22 @@ def read_bounded(path: str | Path, limit: int) -> bytes:
         size = f"{limit / MiB:g} MiB" if limit >= MiB else f"{limit} bytes"
         raise OSError(errno.EFBIG, f"larger than {size}, the limit for this kind of file")
     return data
+
+
+def check_not_input(out: str | Path | None, inputs: dict[str, str | Path | None],
+                    what: str) -> None:
+    """Refuse an output that is one of the command's inputs (``replay X.mcap --record
+    X.mcap``) or another of its outputs: ``inputs`` maps each one's option name (or
+    "FILE") to its path."""
+    if out is None:
+        return
+    for name, path in inputs.items():
+        if path is None:
+            continue
+        try:
+            same = Path(out).resolve() == Path(path).resolve() or os.path.samefile(out, path)
+        except OSError:  # one of them does not exist (yet): not the same file
+            same = False
+        if same:
+            raise UserError(f"{what} {out}: is the same file as {name} {path}; refusing to "
+                            "overwrite it")

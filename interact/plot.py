@@ -34,12 +34,13 @@ class Series:
         return self.theta.shape[1]
 
 
-def series_from_recording(path: str | Path) -> Series:
+def series_from_recording(path: str | Path, allow_damaged: bool = False) -> Series:
     from interact.channels import applied, events, state
     from interact.recorder import read_recording
 
     rec = read_recording(path, topics={state.CHANNEL.topic, applied.CHANNEL.topic,
                                        events.CHANNEL.topic})
+    rec.check_intact(allow_damaged)
     states = rec.topic(state.CHANNEL.topic)
     if not states:
         raise UserError(f"{path}: no {state.CHANNEL.topic} messages to plot")

@@ -18,21 +18,22 @@ complete chunk. A write error (full disk) stops recording and is reported by ``e
 
 from __future__ import annotations
 
-import struct
+import json
+import sys
 import time
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message, Metadata
 from mcap.writer import CompressionType, Writer
 
 from common.errors import UserError
 from common.paths import open_for_writing
 from interact.channels import CHANNELS, SCHEMA_ENCODING, decode
+from interact.mcapscan import ScanReport, scan
 
 FORMAT = "interact-session/1"
 PROFILE = "interact"
@@ -61,7 +62,8 @@ class Recorder:
         f = open_for_writing(p, "--record", "wb")
         rec = cls(p, list(device_names), t0_unix_ns, flush_ms)
         rec._f = f
-        rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.LZ4)
+        rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.LZ4,
+                             enable_data_crcs=True)  # the metadata is covered too
         rec._guard(rec._start, metadata)
         if rec.error:
             rec.close()
@@ -72,7 +74,7 @@ class Recorder:
         w = self._writer
         assert w is not None
         w.start(profile=PROFILE, library="interact")
-        w.add_metadata("interact.session", metadata)
+        w.add_metadata("interact.session", sealed(metadata))
 
         for c in CHANNELS:
             sid = w.register_schema(c.title, SCHEMA_ENCODING, c.schema_data())
@@ -115,7 +117,7 @@ class Recorder:
         w, self._writer = self._writer, None
         if w is not None and self.error is None:
             if end:
-                self._guard(w.add_metadata, "interact.end", end)
+                self._guard(w.add_metadata, "interact.end", sealed(end))
             self._guard(w.finish)
         if self._f is not None:
             try:
@@ -126,10 +128,31 @@ class Recorder:
             self._f = None
 
 
+def _metadata_crc(values: dict[str, str]) -> str:
+    body = json.dumps({k: v for k, v in values.items() if k != "crc32"}, sort_keys=True)
+    return f"{zlib.crc32(body.encode()):08x}"
+
+
+def sealed(values: dict[str, str]) -> dict[str, str]:
+    """Metadata with its own CRC (``crc32``): MCAP checks chunks, not metadata records, and a
+    file cut short has no data-section CRC either."""
+    return {**values, "crc32": _metadata_crc(values)}
+
+
+def _unsealed(name: str, values: dict[str, str], damage: list[str]) -> dict[str, str]:
+    """The metadata without its CRC; a mismatch is noted as damage (older files have none)."""
+    out = {k: v for k, v in values.items() if k != "crc32"}
+    if "crc32" in values and values["crc32"] != _metadata_crc(values):
+        damage.append(f"the {name} metadata fails its CRC")
+    return out
+
+
 # -- reading ------------------------------------------------------------------------------
 @dataclass
 class Recording:
-    """A recording read back: metadata, and the decoded messages of every channel."""
+    """A recording read back: metadata, the decoded messages of every channel, and what was
+    left out because it was damaged (``damage``: one line each; ``lost``: the session time
+    ranges, s, with no messages because of it)."""
 
     path: Path
     metadata: dict[str, dict[str, str]]
@@ -137,6 +160,8 @@ class Recording:
     messages: dict[str, list[tuple[int, int, dict[str, Any]]]]  # topic -> (log, publish, obj)
     truncated: bool
     end_log_ns: int | None  # log time of the last message read
+    damage: list[str] = field(default_factory=list)
+    lost: list[tuple[float | None, float | None]] = field(default_factory=list)
 
     @property
     def session(self) -> dict[str, str]:
@@ -145,45 +170,54 @@ class Recording:
     def topic(self, name: str) -> list[dict[str, Any]]:
         return [m[2] for m in self.messages.get(name, [])]
 
+    def damage_summary(self) -> str:
+        """One line: what is damaged and which time ranges are lost."""
+        def t(x: float | None, edge: str) -> str:
+            return edge if x is None else f"{x:.3f} s"
+
+        ranges = ", ".join(f"t = {t(a, 'start')} to {t(b, 'end')}" for a, b in self.lost)
+        more = f" (and {len(self.damage) - 1} more)" if len(self.damage) > 1 else ""
+        return (f"{self.path}: damaged: {self.damage[0]}{more}"
+                + (f"; lost: {ranges}" if ranges else ""))
+
+    def check_intact(self, allow_damaged: bool) -> None:
+        """Refuse a damaged recording (one line, naming the damage and the time lost) unless
+        ``allow_damaged``; then say it on stderr and go on with what is intact."""
+        if not self.damage:
+            return
+        if not allow_damaged:
+            raise UserError(f"{self.damage_summary()}; the rest is intact: rerun with "
+                            "--allow-damaged to use it")
+        print(f"interact: warning: {self.damage_summary()}; using the rest", file=sys.stderr)
+
 
 def iter_records(path: str | Path) -> Iterator[tuple[Any, bool]]:
-    """(record, False) for every record, then (None, True) if the file ended mid-record."""
-    p = Path(path)
-    try:
-        f = p.open("rb")
-    except OSError as exc:
-        raise UserError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    with f:
-        try:
-            for rec in StreamReader(f, skip_magic=False).records:
-                yield rec, False
-        except (McapError, struct.error, EOFError) as exc:
-            if type(exc).__name__ == "InvalidMagic":
-                raise UserError(f"{p}: not an MCAP file") from None
-            yield None, True
+    """(record, False) for every intact record (see :mod:`interact.mcapscan`), then
+    (None, True) if the file was cut short."""
+    report = ScanReport()
+    for rec in scan(str(path), report):
+        yield rec, False
+    if report.truncated:
+        yield None, True
 
 
 def read_recording(path: str | Path, topics: set[str] | None = None) -> Recording:
-    """Read a recording, also one cut short by SIGKILL or a full disk (``truncated``)."""
+    """Read a recording, also one cut short by SIGKILL or a full disk (``truncated``) or one
+    with damaged chunks (left out, and said in ``damage`` and ``lost``)."""
     p = Path(path)
-    schemas: dict[int, Schema] = {}
+    report = ScanReport()
     chans: dict[int, Channel] = {}
     meta: dict[str, dict[str, str]] = {}
     msgs: dict[str, list[tuple[int, int, dict[str, Any]]]] = {}
-    truncated = False
     last: int | None = None
-    finished = False
-    for rec, cut in iter_records(p):
-        if cut:
-            truncated = not finished
-            break
-        if isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
+    offset_ns: int | None = None  # log time minus session time, from any message with "t"
+    bad_meta: list[str] = []
+    for rec in scan(str(p), report):
+        if isinstance(rec, Channel):
             chans[rec.id] = rec
             msgs.setdefault(rec.topic, [])
         elif isinstance(rec, Metadata):
-            meta[rec.name] = dict(rec.metadata)
+            meta[rec.name] = _unsealed(rec.name, dict(rec.metadata), bad_meta)
         elif isinstance(rec, Message):
             ch = chans.get(rec.channel_id)
             if ch is None or (topics is not None and ch.topic not in topics):
@@ -192,11 +226,19 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
                 obj = decode(ch.message_encoding, rec.data)
             except ValueError:
                 continue
+            if offset_ns is None and isinstance(obj.get("t"), int | float):
+                offset_ns = rec.log_time - round(obj["t"] * 1e9)
             msgs[ch.topic].append((rec.log_time, rec.publish_time, obj))
             last = rec.log_time if last is None else max(last, rec.log_time)
-        elif type(rec).__name__ == "DataEnd":
-            finished = True
     if "interact.session" not in meta:
-        raise UserError(f"{p}: not an interact recording (no interact.session metadata)")
+        raise UserError(f"{p}: not an interact recording (no interact.session metadata)"
+                        + ("; it is damaged: " + report.damage[0].what if report.damage
+                           else ""))
     channels = {c.topic: dict(c.metadata) for c in chans.values()}
-    return Recording(p, meta, channels, msgs, truncated, last)
+
+    def session_s(ns: int | None) -> float | None:
+        return None if ns is None or offset_ns is None else (ns - offset_ns) * 1e-9
+
+    lost = [(session_s(d.after_ns), session_s(d.before_ns)) for d in report.damage if d.chunk]
+    return Recording(p, meta, channels, msgs, report.truncated, last,
+                     bad_meta + [d.what for d in report.damage], lost)

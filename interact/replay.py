@@ -14,23 +14,25 @@ each row is one sample, held until the next.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from common.configfile import Section
 from common.errors import UserError
 from devices.base import Device, DeviceEvent, DeviceSpec
 from interact.channels import events as event_channel
 from interact.channels import samples as sample_channel
+from interact.channels import state as state_channel
 from interact.channels.samples import sample
 from interact.forcelog import CsvOptions, ForceLogFeed, scan_force_log
 from interact.recorder import FORMAT, Recording, read_recording
 from interact.router import Route
 from interact.session_config import DeviceEntry, load_session_config
 from sim.config import SimConfig
-from sim.coupling import CouplingConfig
+from sim.coupling import CouplingConfig, coupling_config
 
 
 @dataclass
@@ -115,26 +117,21 @@ class ReplayPlan:
     default_duration: float | None = None
 
 
-def plan_from_mcap(path: str | Path) -> ReplayPlan:
+def plan_from_mcap(path: str | Path, allow_damaged: bool = False) -> ReplayPlan:
+    """The replay of one of our recordings; a damaged one is refused unless
+    ``allow_damaged``."""
     rec = read_recording(path)
-    meta = rec.session
-    if meta.get("format") != FORMAT:
-        raise UserError(f"{path}: recording format {meta.get('format')!r} is not "
-                        f"{FORMAT!r} (made by another version of interact?)")
-    try:
-        dt = float(meta["dt"])
-        n = int(meta["characters"])
-        devs = json.loads(meta["devices"])
-    except (KeyError, ValueError) as exc:
-        raise UserError(f"{path}: damaged interact.session metadata ({exc})") from None
-    cfg, _, _ = load_session_config(None, meta.get("config_toml", ""),
+    rec.check_intact(allow_damaged)
+    meta = recorded_session(rec)
+    dt, n = meta.dt, meta.characters
+    cfg, _, _ = load_session_config(None, rec.session.get("config_toml", ""),
                                     origin=f"{path} (recorded config)")
     cfg = replace(cfg, world=replace(cfg.world, dt=dt))
     dt_ns = round(dt * 1e9)
     events = rec.topic(event_channel.CHANNEL.topic)
     entries = []
-    for d in devs:
-        i = int(d["index"])
+    for d in meta.devices:
+        i = d.index
         samples = rec.topic(sample_channel.CHANNEL.topic_of(i))
         due = np.array([int(s["tick"]) * dt_ns for s in samples], np.int64)
         if len(due) and np.any(np.diff(due) < 0):
@@ -143,28 +140,111 @@ def plan_from_mcap(path: str | Path) -> ReplayPlan:
             due = due[order]
         evs = [(int(e["tick"]) * dt_ns, e["kind"], e.get("message", ""))
                for e in event_channel.of_device(events, i)]
-        route_d = dict(d.get("route", {}))
-        if "point" in route_d:
-            route_d["point"] = tuple(route_d["point"])
-        feed = ReplayFeed(name=d.get("name", d["url"]), url=d["url"], kind=d.get("kind", "force"),
-                          samples=samples, due_ns=due, events=evs,
-                          info={k: d.get(k) for k in ("driver", "model", "serial", "rate_hz",
-                                                      "spec")})
-        coupling = None
-        if d.get("coupling"):
-            cc = dict(d["coupling"])
-            cc["offset"] = tuple(cc["offset"])
-            coupling = CouplingConfig(**cc)
-        entries.append(DeviceEntry(d["url"], Route(**route_d), feed=feed, coupling=coupling,
-                                   armed_by=d.get("armed_by")))
+        feed = ReplayFeed(name=d.name, url=d.url, kind=d.kind, samples=samples, due_ns=due,
+                          events=evs, info=d.info)
+        entries.append(DeviceEntry(d.url, d.route, feed=feed, coupling=d.coupling,
+                                   armed_by=d.armed_by))
     commands = event_channel.commands(events)
-    end = rec.metadata.get("interact.end")
-    if end and "ticks" in end:
-        ticks = int(end["ticks"])
+    return ReplayPlan(cfg, n, entries, meta.ticks, commands, f"replay of {path}", rec)
+
+
+MAX_CHARACTERS = 10_000  # a recording claiming more is damaged or crafted, not a session
+_KINDS = ("force", "pose", "handle")
+_SPEC_KEYS = {f.name for f in fields(DeviceSpec)}
+
+
+@dataclass(frozen=True)
+class RecordedDevice:
+    """One device of a recording's metadata, checked."""
+
+    index: int
+    url: str
+    name: str
+    kind: str
+    route: Route
+    coupling: CouplingConfig | None
+    armed_by: str | None
+    info: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class RecordedSession:
+    """What a replay takes from ``interact.session`` / ``interact.end``, checked."""
+
+    dt: float
+    characters: int
+    devices: list[RecordedDevice]
+    ticks: int
+
+
+def recorded_session(rec: Recording) -> RecordedSession:
+    """A recording's metadata, read like a config file: a missing key, a value out of range
+    or of the wrong type, an unknown route key is one line naming it (``X.mcap:
+    [interact.session] dt = 0.0: must be >= 1e-05``); the claims it makes are held against
+    its messages (characters against /characters/state, the end tick against the last
+    message), so a crafted file can neither divide by zero nor run for ever."""
+    origin = str(rec.path)
+    meta = rec.session
+    if meta.get("format") != FORMAT:
+        raise UserError(f"{origin}: recording format {meta.get('format')!r} is not "
+                        f"{FORMAT!r} (made by another version of interact?)")
+    sec = Section({k: _metadata_value(origin, k, meta.get(k)) for k in ("dt", "characters",
+                                                                     "devices") if k in meta},
+                  origin, "interact.session")
+    dt = sec.float("dt", min=1e-5, max=0.02)
+    n = sec.int("characters", min=1, max=MAX_CHARACTERS)
+    states = rec.topic(state_channel.CHANNEL.topic)
+    if states and len(states[0].get("characters", [])) != n:
+        raise sec.error("characters", f"the recording's {state_channel.CHANNEL.topic} has "
+                                      f"{len(states[0].get('characters', []))}")
+    devs = sec.data.get("devices")
+    if not isinstance(devs, list) or not all(isinstance(d, dict) for d in devs):
+        raise sec.error("devices", "must be a JSON list of device tables")
+    devices = [_recorded_device(Section(d, origin, f"interact.session devices[{i}]"), i,
+                                len(devs), n) for i, d in enumerate(devs)]
+    last_tick = max((int(m[2]["tick"]) for msgs in rec.messages.values() for m in msgs
+                     if isinstance(m[2].get("tick"), int)), default=-1)
+    end = rec.metadata.get("interact.end") or {}
+    if "ticks" in end:
+        esec = Section({"ticks": _metadata_value(origin, "ticks", end["ticks"])}, origin,
+                       "interact.end")
+        ticks = esec.int("ticks", min=0, max=last_tick + 1 + round(1.0 / dt))
     else:  # cut short (SIGKILL): up to the last tick that left a trace
-        ticks = 1 + max((int(m[2].get("tick", 0)) for msgs in rec.messages.values()
-                         for m in msgs), default=-1)
-    return ReplayPlan(cfg, n, entries, ticks, commands, f"replay of {path}", rec)
+        ticks = last_tick + 1
+    return RecordedSession(dt, n, devices, ticks)
+
+
+def _metadata_value(origin: str, key: str, text: str | None) -> Any:
+    """A metadata string as the value it encodes (JSON: numbers, lists, tables)."""
+    try:
+        return json.loads(text) if text is not None else None
+    except (TypeError, ValueError):
+        raise UserError(f"{origin}: [interact.session] {key} = {text!r}: not a value "
+                        "(damaged metadata?)") from None
+
+
+def _recorded_device(s: Section, i: int, count: int, n_characters: int) -> RecordedDevice:
+    index = s.int("index", min=0, max=count - 1)
+    if index != i:
+        raise s.error("index", f"must be {i} (devices are listed in order)")
+    url = s.str("url")
+    route_d = s.data.get("route", {})
+    if not isinstance(route_d, dict):
+        raise s.error("route", "must be a table")
+    route = Route.from_mapping(route_d, s.where("route"), n_characters)
+    coupling = None
+    if s.data.get("coupling"):
+        coupling = coupling_config(s.table("coupling"))
+    spec = s.data.get("spec") or {}
+    if not isinstance(spec, dict) or set(spec) - _SPEC_KEYS:
+        raise s.error("spec", f"must be a table of {', '.join(sorted(_SPEC_KEYS))}")
+    info = {k: s.data.get(k) for k in ("driver", "model", "serial", "rate_hz")}
+    info["spec"] = spec
+    armed = s.data.get("armed_by")
+    if armed is not None and not isinstance(armed, str):
+        raise s.error("armed_by", "must be a command name")
+    return RecordedDevice(index, url, s.str("name", url), s.str("kind", "force", choices=_KINDS),
+                          route, coupling, armed, info)
 
 
 # -- CSV force logs -------------------------------------------------------------------------

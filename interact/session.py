@@ -37,7 +37,7 @@ import numpy as np
 
 import devices
 from common.errors import UserError
-from common.paths import open_for_writing
+from common.paths import PartialFile, cannot_write
 from devices.base import Device
 from devices.errors import DeviceError
 from devices.mock import ImpactMock
@@ -166,16 +166,16 @@ class Session:
         self.scheduling = "none"
         if self.realtime is not None:  # before the devices: their threads inherit it
             self.scheduling = self.realtime.__enter__().got
-        try:
+        try:  # a refused route or world closes what was opened (a handle gets zero force)
             self._open_devices()
             self._setup_coupling()
+            self.world = self._new_world()
+            self.router = Router(opts.sim.character, opts.n_characters,
+                                 [e.route for e in opts.devices], self._default_frames())
         except BaseException:
             self._close_devices()
             self._leave_realtime()
             raise
-        self.world = self._new_world()
-        self.router = Router(opts.sim.character, opts.n_characters,
-                             [e.route for e in opts.devices], self._default_frames())
         self._commands_at = sorted(opts.commands_at)
 
     # -- set-up -------------------------------------------------------------------------
@@ -273,25 +273,35 @@ class Session:
         self._stop.set()
 
     def run(self) -> SessionResult:
-        """Run until the duration, ``max_ticks``, a stop command or SIGINT/SIGTERM."""
+        """Run until the duration, ``max_ticks``, a stop command or SIGINT/SIGTERM/SIGHUP.
+        The trajectory CSV (``trajectory_out``) appears whole when the session ends without
+        an error, else not at all."""
         opts = self.opts
         paced = opts.clock == "wall" or opts.speed is not None
         old_handlers = self._install_signals()
         out = None
+        result = None
         try:
             if opts.trajectory_out:
                 from sim.trajectory import TrajectoryWriter
 
-                out = open_for_writing(opts.trajectory_out, "--out", newline="")
-                self.trajectory = TrajectoryWriter(out)
+                out = PartialFile(opts.trajectory_out, "--out", newline="")
+                self.trajectory = TrajectoryWriter(out.file)
             if opts.record:
                 self.recorder = Recorder.open(opts.record, self.metadata(),
                                               [s.name for s in self.slots], time.time_ns(),
                                               flush_ms=opts.rec.flush_ms)
-            return self._loop(paced)
+            result = self._loop(paced)
+            if out is not None and result.error is None:
+                out, done = None, out
+                try:
+                    done.commit()
+                except UserError as exc:  # the disk filled up at the end
+                    result.error = str(exc)
+            return result
         finally:
             if out is not None:
-                out.close()
+                out.discard()
             self._close_devices()
             self._leave_realtime()
             self._restore_signals(old_handlers)
@@ -305,7 +315,7 @@ class Session:
         if threading.current_thread() is not threading.main_thread():
             return {}
         old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # HUP: the terminal closed
             old[sig] = signal.signal(sig, lambda s, f: self.stop(signal.Signals(s).name))
         return old
 
@@ -358,7 +368,13 @@ class Session:
                     self.stop_reason = "duration"
                     break
                 t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
-                self._tick(t_loop_ns, state_every)
+                try:
+                    self._tick(t_loop_ns, state_every)
+                except UserError as exc:  # the world went unstable, an output failed
+                    error = str(exc)
+                    self.stop_reason = "error"
+                    self._event("error", None, error)
+                    break
                 self.tick += 1
                 if self.snapshot is not None and self.tick % snap_every == 0:
                     self._publish()
@@ -477,7 +493,10 @@ class Session:
         world = self.world
         state = world.state()
         if self.trajectory is not None:
-            self.trajectory.write(state, world.applied_force, world.applied_point)
+            try:
+                self.trajectory.write(state, world.applied_force, world.applied_point)
+            except OSError as exc:  # a full disk: the session stops, --out is not written
+                raise cannot_write(self.opts.trajectory_out, exc, "--out") from None
         if self.on_sample is not None:
             self.on_sample(state, self.applied)
 

@@ -18,21 +18,22 @@ from render.trajectory import Trajectory
 from sim.trajectory import read_trajectory
 
 
-def load_trajectory(path: str | Path) -> Trajectory:
+def load_trajectory(path: str | Path, allow_damaged: bool = False) -> Trajectory:
     """A trajectory CSV of ``interact simulate`` / ``interact replay``, or a session
-    recording (``.mcap``)."""
+    recording (``.mcap``; a damaged one only with ``allow_damaged``)."""
     p = Path(path)
     if not p.is_file():
         raise UserError(f"{p}: no such file")
     if p.suffix.lower() == ".mcap":
-        return trajectory_from_recording(p)
+        return trajectory_from_recording(p, allow_damaged)
     return Trajectory.from_columns(read_trajectory(p), str(p))
 
 
-def trajectory_from_recording(path: str | Path) -> Trajectory:
+def trajectory_from_recording(path: str | Path, allow_damaged: bool = False) -> Trajectory:
     """From a session recording (MCAP, interact/recorder.py): the ``/characters/state``
     samples, with each one's force from ``/forces/applied`` of the same tick."""
     rec = read_recording(path, topics={state.CHANNEL.topic, applied.CHANNEL.topic})
+    rec.check_intact(allow_damaged)
     states = rec.topic(state.CHANNEL.topic)
     if not states:
         raise UserError(f"{path}: the recording has no {state.CHANNEL.topic} messages")

@@ -62,6 +62,8 @@ class World:
         self.applied_point = np.zeros((n, 3))
         self._friction_on = np.ones(n, dtype=bool)
         self._warnings = self.data.warning.number  # a view: MuJoCo's warning counters
+        self.failed: str | None = None  # why the world stopped for good (UnstableSimulation)
+        self.failed_at = 0.0
         mujoco.mj_forward(self.model, self.data)
         self._check_warnings(0.0)
         self._kin = self._read_kinematics()
@@ -70,7 +72,9 @@ class World:
 
     @property
     def time(self) -> float:
-        return float(self.data.time)
+        """Simulated time; after an :class:`UnstableSimulation`, the time it happened (MuJoCo
+        reset the data then: the world is not stepped again)."""
+        return float(self.data.time) if self.failed is None else self.failed_at
 
     @property
     def dt(self) -> float:
@@ -109,6 +113,8 @@ class World:
 
     # -- stepping -----------------------------------------------------------------------
     def step(self) -> None:
+        if self.failed is not None:
+            raise UnstableSimulation(self.failed)
         t = self.time
         kin = self._kin
         force = np.zeros((self.n, 3))
@@ -141,8 +147,10 @@ class World:
         if kind in [int(k) for k in _DOF_WARNINGS]:
             body = int(self.model.dof_bodyid[int(self.data.warning.lastinfo[kind])])
             where = self._body_label(body)
-        raise UnstableSimulation(f"t = {t:.3f} s: {where}: MuJoCo: {text}; stopped "
-                                 "instead of resetting the world")
+        self.failed_at = t
+        self.failed = (f"t = {t:.3f} s: {where}: MuJoCo: {text}; stopped instead of "
+                       "resetting the world")
+        raise UnstableSimulation(self.failed)
 
     def _body_label(self, body: int) -> str:
         """``character I (external force F N)``, ``object NAME`` or ``proxy H``."""

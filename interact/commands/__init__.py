@@ -25,3 +25,11 @@ def check_number(flag: str, value: float | None, *, above: float | None = None,
         raise UserError(f"{flag} {value:g}: must be >= {at_least:g}")
     if at_most is not None and value > at_most:
         raise UserError(f"{flag} {value:g}: must be <= {at_most:g}")
+
+
+def add_damaged_option(p) -> None:
+    """``--allow-damaged``: read a recording with damaged chunks anyway (what is lost is said
+    on stderr); without it such a recording is refused, naming the damage."""
+    p.add_argument("--allow-damaged", action="store_true",
+                   help="a recording with damaged chunks: use what is intact (the time lost is "
+                        "said on stderr) instead of refusing it")

@@ -70,7 +70,8 @@ def _run(args: argparse.Namespace) -> int:
     except (TypeError, ValueError) as exc:
         raise UserError(f"emulate {args.driver}: {exc}") from None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # the link is removed on the way out
+        signal.signal(sig, lambda *_: stop.set())
     with emu:
         print(f"{args.driver} emulator on {emu.port}", flush=True)
         print(f"open it with:  interact devices read '{emu.driver_url()}'", flush=True)

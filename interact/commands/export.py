@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 
 from common.errors import UserError
+from common.paths import check_not_input
+from interact.commands import add_damaged_option
 from interact.commands.keyframes import add_keyframes_option
 
 FORMATS = ("gltf", "bvh")
@@ -36,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="frames per second of the clip (default 30)")
     add_keyframes_option(p)
     p.add_argument("--csv", metavar="DIR", help="a recording's channels as CSV files here")
+    add_damaged_option(p)
     p.set_defaults(func=run)
 
 
@@ -46,13 +49,14 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--csv goes with a recording: interact export FILE.mcap --csv DIR")
     if not args.file or not args.out:
         raise UserError(f"usage: interact export {args.what} TRAJ.csv|FILE.mcap --out FILE")
+    check_not_input(args.out, {"FILE": args.file}, "--out")
     if not 1.0 <= args.fps <= 1000.0:
         raise UserError(f"--fps {args.fps:g}: must be between 1 and 1000")
     from interact.trajectories import load_trajectory
     from render.trajectory import displayed_clips
     from sim.keyframes import load_keyframe_set
 
-    traj = load_trajectory(args.file)
+    traj = load_trajectory(args.file, args.allow_damaged)
     skel = load_keyframe_set(args.keyframes).skeleton
     ids = [args.character] if args.character is not None else None
     if args.what == "bvh" and ids is None:
@@ -80,6 +84,7 @@ def _csv(args: argparse.Namespace) -> int:
         raise UserError("usage: interact export FILE.mcap --csv DIR, or "
                         "interact export gltf|bvh FILE --out OUT")
     rec = read_recording(args.what)
+    rec.check_intact(args.allow_damaged)
     for path, rows in export_csv(rec, args.csv):
         print(f"{path}: {rows} rows")
     if rec.truncated:

@@ -8,6 +8,7 @@ import json
 import math
 
 from common.errors import UserError
+from interact.commands import add_damaged_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="a trajectory CSV (interact simulate/replay) or a recording")
     plot.add_argument("--out", metavar="Q.png", required=True, help="write the figure here "
                       "(.png, .svg, .pdf)")
+    add_damaged_option(plot)
     plot.set_defaults(func=_plot)
     imp = actions.add_parser(
         "import", help="read glTF animation clips into a keyframe set TOML",
@@ -110,7 +112,7 @@ def _plot(args: argparse.Namespace) -> int:
     if args.trajectory:
         from interact.trajectories import load_trajectory
 
-        traj = load_trajectory(args.trajectory)
+        traj = load_trajectory(args.trajectory, args.allow_damaged)
     out = plot_keyframes(kset, args.out, traj)
     print(f"wrote {out}" + (f" with the path of {len(traj.ids)} character(s) over "
                             f"{traj.duration:g} s" if traj is not None else ""))

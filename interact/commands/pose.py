@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
-from common.paths import atomic_output
+from common.paths import atomic_output, check_not_input
 from interact.commands.keyframes import add_keyframes_option
 
 
@@ -51,6 +51,8 @@ def _run(args: argparse.Namespace) -> int:
     from sim.correspondence import trajectory_poses
     from sim.trajectory import read_trajectory
 
+    check_not_input(args.out, {"--trajectory": args.trajectory, "--keyframes": kset.path},
+                    "--out")
     traj = read_trajectory(args.trajectory)
     poses = trajectory_poses(space, traj, args.trajectory)
     write_poses(Path(args.out), kset.skeleton.names, traj["t"], traj["id"], poses)

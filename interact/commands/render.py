@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 from common.errors import UserError
+from common.paths import check_not_input
 from common.progress import Progress
+from interact.commands import add_damaged_option
 from interact.commands.keyframes import add_keyframes_option
 
 
@@ -39,6 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="multisample anti-aliasing samples (0: off, faster)")
     p.add_argument("--sheet", metavar="FILE.png", help="also write a contact sheet of key frames")
     add_keyframes_option(p)
+    add_damaged_option(p)
     p.add_argument("--compare", metavar="B.toml", help="also pose the same rigid-body "
                    "motion with this keyframe set, side by side (left: --keyframes, right: "
                    "this)")
@@ -64,10 +67,12 @@ def run(args: argparse.Namespace) -> int:
     if not 0.01 <= args.speed <= 100.0:
         raise UserError(f"--speed {args.speed:g}: must be between 0.01 and 100")
     camera = parse_camera(args.camera)
-    traj = load_trajectory(args.file)
+    traj = load_trajectory(args.file, args.allow_damaged)
     if args.compare and args.rest_pose:
         raise UserError("--compare poses both sets; it does not go with --rest-pose")
     out = Path(args.out) if args.out else Path(args.file).with_suffix(".mp4")
+    check_not_input(out, {"FILE": args.file}, "--out")
+    check_not_input(args.sheet, {"FILE": args.file}, "--sheet")
     if args.out and args.out.endswith(("/", os.sep)) and not out.is_dir():
         try:  # DIR/ says "a folder" even with a dot in its name
             out.mkdir(parents=True)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from interact.commands import check_number
+from interact.commands import add_damaged_option, check_number
 from interact.commands.run import add_session_arguments, finish, status_printer
 
 MAX_SPEED = 1000.0  # x real time: beyond it a 1 ms step is paced below a microsecond
@@ -35,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="TRAJ.csv", help="write the trajectory CSV "
                                                      "(the columns of 'interact simulate')")
     add_session_arguments(p)
+    add_damaged_option(p)
     csv = p.add_argument_group("CSV force logs")
     csv.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")
     csv.add_argument("--characters", type=int, default=1, metavar="N",
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from common.errors import UserError
-    from common.paths import check_writable
+    from common.paths import check_not_input, check_writable
     from interact.forcelog import CsvOptions, parse_pairs
     from interact.frontend import display_available, run_windowed
     from interact.replay import plan_from_csv, plan_from_mcap
@@ -104,10 +105,12 @@ def run(args: argparse.Namespace) -> int:
         check_number("--speed", args.speed, above=0, at_most=MAX_SPEED)
     check_number("--duration", args.duration, above=0)
     check_number("--tail", args.tail, at_least=0)
+    check_not_input(args.record, {"FILE": path, "--out": args.out}, "--record")
+    check_not_input(args.out, {"FILE": path}, "--out")
     if args.record:
         check_writable(args.record, "--record")
     if _is_mcap(path):
-        plan = plan_from_mcap(path)
+        plan = plan_from_mcap(path, args.allow_damaged)
     else:
         if args.characters < 1:
             raise UserError(f"--characters {args.characters}: must be at least 1")

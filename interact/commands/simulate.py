@@ -6,7 +6,7 @@ import argparse
 from dataclasses import replace
 
 from common.errors import UserError
-from common.paths import atomic_output
+from common.paths import atomic_output, check_not_input
 from interact.commands import check_number
 
 
@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.trajectory import TrajectoryWriter
 
     check_number("--rate", args.rate, above=0)
+    check_not_input(args.out, {"--config": args.config}, "--out")
     cfg, world = build_world(args)
     every = max(1, int(round(1.0 / (args.rate * world.dt))))
     if args.out:

@@ -1,4 +1,4 @@
-"""Recordings: channels with schemas, clean closes on SIGINT/SIGTERM, little lost on SIGKILL,
+"""Recordings: channels with schemas, clean closes on SIGINT/SIGTERM/SIGHUP, little lost on SIGKILL,
 and the export / plot commands that make a session readable."""
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def test_sigkill_loses_at_most_about_100_ms(tmp_path, repo):
     assert plan.ticks >= state[-1]["tick"] + 1
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
 def test_sigterm_and_sigint_close_the_recording_cleanly(tmp_path, repo, sig):
     rec = tmp_path / "stopped.mcap"
     p = _live(repo, rec)

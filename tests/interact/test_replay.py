@@ -193,3 +193,28 @@ def test_a_replay_reads_only_the_rows_it_replays(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "log.csv"), "--as-fast-as-possible", "--headless",
                  "--quiet"]) == 2
     assert "line 150003: column fz: 'oops' is not a number" in capsys.readouterr().err
+
+
+def test_a_force_the_world_cannot_take_stops_the_replay_with_the_recording_closed(tmp_path,
+                                                                                   capsys):
+    """Issue 12: a CSV force log with -1e12 N made MuJoCo reset the world and the replay
+    said nothing. Now the session stops at that tick with one line naming the time and the
+    character (exit 2), the recording is closed with the error in it, and no --out is
+    written from a run that failed."""
+    from interact.cli import main
+    from tests.interact.channel_checks import validate_recording
+
+    log, rec, out = tmp_path / "huge.csv", tmp_path / "huge.mcap", tmp_path / "out.csv"
+    log.write_text("t,fx,fy,fz\n0,0,0,0\n0.5,0,0,-1e12\n0.6,0,0,0\n")
+    capsys.readouterr()
+    assert main(["replay", str(log), "--as-fast-as-possible", "--headless", "--quiet",
+                 "--record", str(rec), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "t = 0.500 s: character 0 (external force 1e+12 N): MuJoCo: Nan, Inf or huge " \
+           "value in QACC" in err and "stopped instead of resetting the world" in err
+    r = read_recording(rec)
+    assert r.metadata["interact.end"]["stop_reason"] == "error"
+    assert float(r.metadata["interact.end"]["sim_time"]) == pytest.approx(0.5)
+    assert [e["kind"] for e in r.topic("/session/events")][-2:] == ["error", "stopped"]
+    assert validate_recording(rec)["/session/events"] >= 3
+    assert not out.exists() and list(tmp_path.glob(".out*")) == []

@@ -1,0 +1,159 @@
+"""Recordings that are damaged or crafted (issue 12, "Recordings"): a bad chunk is found by
+its CRC, skipped, the rest read and the lost time range said; replay and export refuse such a
+file unless --allow-damaged; metadata is checked like a config file; an output never
+overwrites the input."""
+
+from __future__ import annotations
+
+import json
+import random
+
+import pytest
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.writer import CompressionType, Writer
+
+from interact.cli import main
+from interact.recorder import iter_records, read_recording, sealed
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """A 2 s simulated-clock session with random impacts, recorded."""
+    rec = tmp_path_factory.mktemp("damage") / "s.mcap"
+    assert main(["run", "--headless", "--sim-clock", "--quiet", "--duration", "2", "--device",
+                 "mock://random-impacts?seed=1&start=0.2&interval=0.5", "--record",
+                 str(rec)]) == 0
+    return rec
+
+
+def _flipped(src, dst, byte: int, bit: int) -> None:
+    data = bytearray(src.read_bytes())
+    data[byte] ^= 1 << bit
+    dst.write_bytes(bytes(data))
+
+
+def _same(a, b) -> bool:
+    return a.messages == b.messages and a.metadata == b.metadata and a.truncated == b.truncated
+
+
+def test_no_single_bit_flip_changes_data_silently(recording, tmp_path):
+    """Issue 12: of 25 single-bit flips, 13 exported changed data with no note and 5 crashed
+    (LZ4F_decompress failed). Now each flip is either reported as damage (or, in the
+    metadata record, as a one-line refusal) or left the data exactly as it was (a flip in
+    the file's index, which is not read)."""
+    orig = read_recording(recording)
+    size = recording.stat().st_size
+    rng = random.Random(12)
+    seen = {"damage": 0, "refused": 0, "unchanged": 0}
+    for _ in range(25):
+        bad = tmp_path / "flip.mcap"
+        _flipped(recording, bad, rng.randrange(size), rng.randrange(8))
+        try:
+            got = read_recording(bad)
+        except Exception as exc:  # noqa: BLE001 - only a one-line UserError is allowed
+            from common.errors import UserError
+
+            assert isinstance(exc, UserError), repr(exc)
+            seen["refused"] += 1
+            continue
+        if got.damage:
+            seen["damage"] += 1
+        else:
+            assert _same(got, orig), "a flip changed the data and nothing said so"
+            seen["unchanged"] += 1
+    assert seen["damage"] >= 15, seen  # most of the file is chunks of messages
+
+
+def test_a_bad_chunk_is_skipped_the_rest_read_and_its_time_range_said(recording, tmp_path,
+                                                                       capsys):
+    orig = read_recording(recording)
+    bad = tmp_path / "bad.mcap"
+    _flipped(recording, bad, recording.stat().st_size // 2, 3)  # inside a chunk's data
+    got = read_recording(bad)
+    assert len(got.damage) == 1
+    assert "fails its CRC" in got.damage[0] or "does not decompress" in got.damage[0]
+    ((t0, t1),) = got.lost
+    assert 0 < t0 < t1 < 2.0
+    state, ref = got.topic("/characters/state"), orig.topic("/characters/state")
+    assert 0 < len(ref) - len(state) < 20  # one chunk of ~50 ms lost, the rest intact
+    assert [m for m in ref if not t0 < m["t"] < t1] == state
+    # replay and export refuse it, naming the damage and the time lost ...
+    for argv in (["replay", str(bad), "--as-fast-as-possible", "--headless", "--quiet"],
+                 ["export", str(bad), "--csv", str(tmp_path / "csv")]):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"lost: t = {t0:.3f} s to {t1:.3f} s" in err[0], err
+        assert "--allow-damaged" in err[0]
+    # ... and use the rest when told, saying so
+    assert main(["export", str(bad), "--csv", str(tmp_path / "csv"), "--allow-damaged"]) == 0
+    assert "interact: warning: " in capsys.readouterr().err
+
+
+def _rewrite(src, dst, session: dict | None = None, end: dict | None = None) -> None:
+    """``src`` with some interact.session / interact.end values replaced (and the metadata
+    CRC made to match, as a crafted file would)."""
+    with open(dst, "wb") as f:
+        w = Writer(f, compression=CompressionType.LZ4)
+        w.start(profile="interact", library="test")
+        schemas: dict[int, int] = {}
+        chans: dict[int, int] = {}
+        for rec, cut in iter_records(src):
+            if cut:
+                break
+            if isinstance(rec, Schema):
+                schemas[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+            elif isinstance(rec, Channel):
+                chans[rec.id] = w.register_channel(rec.topic, rec.message_encoding,
+                                                   schemas[rec.schema_id], rec.metadata)
+            elif isinstance(rec, Message):
+                w.add_message(chans[rec.channel_id], rec.log_time, rec.data, rec.publish_time)
+            elif isinstance(rec, Metadata):
+                values = {k: v for k, v in rec.metadata.items() if k != "crc32"}
+                values.update({"interact.session": session, "interact.end": end}.get(rec.name)
+                              or {})
+                w.add_metadata(rec.name, sealed(values))
+        w.finish()
+
+
+def _devices_with_route_key(recording) -> str:
+    devs = json.loads(read_recording(recording).session["devices"])
+    devs[0]["route"]["bogus"] = 1
+    return json.dumps(devs)
+
+
+@pytest.mark.parametrize("session, end, expected", [
+    ({"dt": "0.0"}, None, "[interact.session] dt = 0.0: must be >= 1e-05"),  # ZeroDivision
+    ({"characters": "100000"}, None, "[interact.session] characters = 100000: must be <= "
+                                     "10000"),  # hung
+    ({"characters": "7"}, None, "[interact.session] characters = 7: the recording's "
+                                "/characters/state has 1"),
+    (None, {"ticks": str(10**12)}, "[interact.end] ticks = 1000000000000: must be <= "),
+    ({"devices": "ROUTE"}, None, "route: unknown route key 'bogus'"),  # TypeError
+    ({"dt": "fast"}, None, "[interact.session] dt = 'fast': not a value"),
+])
+def test_crafted_metadata_is_refused_like_a_bad_config(recording, tmp_path, capsys, session,
+                                                       end, expected):
+    """Issue 12: dt = 0 was a ZeroDivisionError, characters = 100000 a hang, ticks = 10^12 a
+    replay that ran for ever, an unknown route key a TypeError."""
+    if session and session.get("devices") == "ROUTE":
+        session = {"devices": _devices_with_route_key(recording)}
+    crafted = tmp_path / "crafted.mcap"
+    _rewrite(recording, crafted, session, end)
+    assert not read_recording(crafted).damage  # well-formed: only its values are wrong
+    capsys.readouterr()
+    assert main(["replay", str(crafted), "--as-fast-as-possible", "--headless", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"interact: error: {crafted}: "), err
+    assert expected in err[0], err[0]
+
+
+@pytest.mark.parametrize("option", ["--record", "--out"])
+def test_replay_never_overwrites_its_input(recording, capsys, option):
+    """Issue 12: ``replay X.mcap --record X.mcap`` silently replaced the recording."""
+    before = recording.read_bytes()
+    capsys.readouterr()
+    assert main(["replay", str(recording), "--as-fast-as-possible", "--headless", option,
+                 str(recording.parent / "." / recording.name)]) == 2
+    assert "is the same file as FILE" in capsys.readouterr().err
+    assert recording.read_bytes() == before
