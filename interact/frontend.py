@@ -4,9 +4,9 @@ Both run in this (the parent) process and the session in a child (:class:`Sessio
 so drawing never holds the loop's GIL. Each frame takes the latest shared-memory snapshot,
 turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the proxies of
 haptic handles, the HUD) and draws it; window keys become session commands (space:
-pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, Esc:
-stop); mouse drags reach the session's ``mouse://`` device through a multiprocessing queue
-(devices/drivers/mouse.py feeds).
+pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, P: replay
+the last push (interact.last_push), Esc: stop); mouse drags reach the session's
+``mouse://`` device through a multiprocessing queue (devices/drivers/mouse.py feeds).
 
 The impacts key is the paper's experiment (§6.2, Figure 9) on the live character: a
 ``mock://random-impacts`` device in the session from the start, armed by the ``impacts``
@@ -37,6 +37,7 @@ IMPACTS_COMMAND = "impacts"
 IMPACTS_URL = "mock://random-impacts?start=1&interval=3"
 IMPACTS_LABEL = "paper's impacts (I)"
 FPS = 60.0
+NOTE_S = 4.0  # s a note of the window's stays on the HUD
 
 
 def display_available() -> bool:
@@ -71,6 +72,9 @@ def status_lines(s: LoopSnapshot, labels: dict[int, str] | None = None) -> list[
         elif s.proxy_state[i] == RELEASED:
             state += "  released"
         lines.append(f"{name[:40]}: {state}")
+    if s.replaying:
+        lines.append(f"replaying the last push (from t = {s.push_t:.2f} s), replay "
+                     f"{s.replays} (P: again)")
     return lines
 
 
@@ -143,6 +147,7 @@ class LiveView:
         self.drawn: Any = None  # the last render snapshot drawn
         self.slow = False
         self.frames = 0
+        self._note = ("", 0.0)  # a line for the HUD, until a time (time.monotonic)
 
     def frame(self) -> None:
         snap = self.proc.snapshot()
@@ -156,7 +161,10 @@ class LiveView:
             self.last = snap
             self.win.paused = snap.paused  # the HUD says what the session does
             az = self.win.camera.azimuth
-            self.drawn = self.keyframes.pose(render_snapshot(snap, self.labels, self.hint),
+            self.keyframes.follow(snap.pushes, snap.replays, snap.replaying)
+            note, until = self._note
+            hint = self.hint + ([note] if note and time.monotonic() < until else [])
+            self.drawn = self.keyframes.pose(render_snapshot(snap, self.labels, hint),
                                              np.array([np.cos(az), 0.0, -np.sin(az)]))
             self.win.draw(self.drawn)
             self.frames += 1
@@ -181,6 +189,11 @@ class LiveView:
             send("speed 0.25" if self.slow else "speed 1")
         elif e == IMPACTS_COMMAND and self.impacts:
             send(IMPACTS_COMMAND)
+        elif e == "replay":
+            send("replay")
+            if self.last is None or not self.last.pushes:
+                self._note = ("no push to replay yet: push a character first",
+                              time.monotonic() + NOTE_S)
         elif e == "quit":
             send("stop")
 

@@ -13,8 +13,11 @@ and character, whether a command switched it off (``device_off``: the window's i
 key), and for handles and pose inputs their proxy (``proxy_state`` NO_PROXY / RELEASED /
 COUPLED, world ``proxy`` position and ``proxy_radius``) and the ``feedback`` force last
 commanded (N, the handle's mount target frame); and the loop's ``tick``, ``sim_time``,
-``loop_rate_hz``, lateness p99 (µs), overrun count, ``paused``. ``status`` is a short
-JSON text (device names and counters), updated about once a second.
+``loop_rate_hz``, lateness p99 (µs), overrun count, ``paused``; the last push
+(interact.last_push): ``pushes`` begun, ``replays`` started, whether the world shows a
+replay of the last push (``replaying``, until the next push begins) and the simulated time
+``push_t`` the last push began. ``status`` is a short JSON text (device names and
+counters), updated about once a second.
 """
 
 from __future__ import annotations
@@ -52,8 +55,9 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
 )
 # proxy_state of a device: no proxy (a force device), released, coupled
 NO_PROXY, RELEASED, COUPLED = 0, 1, 2
-# header: seq, tick, n, d, paused, overruns, status_len, running; then f8: sim_time, rate, p99
-_HEAD_I, _HEAD_F = 8, 4
+# header: seq, tick, n, d, paused, overruns, status_len, running, pushes, replays, replaying;
+# then f8: sim_time, rate, p99, push_t
+_HEAD_I, _HEAD_F = 11, 4
 
 
 @dataclass
@@ -86,6 +90,10 @@ class LoopSnapshot:
     proxy_radius: np.ndarray
     feedback: np.ndarray
     status: dict[str, Any]
+    pushes: int = 0
+    replays: int = 0
+    replaying: bool = False
+    push_t: float = 0.0
 
 
 def _layout(n: int, d: int) -> tuple[dict[str, tuple[int, str, tuple[int, ...]]], int]:
@@ -128,13 +136,17 @@ class SnapshotBuffer:
                 route_character: np.ndarray, route_active: np.ndarray,
                 loop_rate_hz: float, lateness_p99_us: float, overruns: int, paused: bool,
                 running: bool = True, status: dict[str, Any] | None = None,
-                devices: dict[str, np.ndarray] | None = None) -> None:
+                devices: dict[str, np.ndarray] | None = None,
+                push: tuple[int, int, bool, float] = (0, 0, False, 0.0)) -> None:
         """``devices``: the optional per-device fields (``device_off``, ``proxy_state``,
-        ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was."""
+        ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was.
+        ``push``: (pushes, replays, replaying, push_t) of the last push."""
         hi, a = self._hi, self._a
         hi[0] += 1  # odd: writing
         hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
-        self._hf[0], self._hf[1], self._hf[2] = sim_time, loop_rate_hz, lateness_p99_us
+        hi[8], hi[9], hi[10] = push[0], push[1], int(push[2])
+        self._hf[0], self._hf[1], self._hf[2], self._hf[3] = (sim_time, loop_rate_hz,
+                                                              lateness_p99_us, push[3])
         a["r"][:] = state.r
         a["rdot"][:] = state.rdot
         a["theta"][:] = state.theta
@@ -186,7 +198,9 @@ class SnapshotBuffer:
                 return LoopSnapshot(tick=int(head[1]), sim_time=float(hf[0]),
                                 loop_rate_hz=float(hf[1]), lateness_p99_us=float(hf[2]),
                                 overruns=int(head[5]), paused=bool(head[4]),
-                                running=bool(head[7]), status=status, **arrays)
+                                running=bool(head[7]), status=status, pushes=int(head[8]),
+                                replays=int(head[9]), replaying=bool(head[10]),
+                                push_t=float(hf[3]), **arrays)
         return None
 
     def close(self) -> None:

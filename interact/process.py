@@ -97,7 +97,8 @@ class SessionProcess:
         return self.snap.read()
 
     def send(self, command: str) -> None:
-        """``stop``, ``pause``, ``resume``, ``reset`` or ``speed X``."""
+        """``stop``, ``pause``, ``resume``, ``reset``, ``replay`` (the last push) or
+        ``speed X``."""
         self.commands.put(command)
 
     def feed_queue(self, name: str = "default") -> Any:

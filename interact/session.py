@@ -44,6 +44,7 @@ from devices.mock import ImpactMock
 from devices.samples import Sample
 from interact import __version__, channels
 from interact.haptics import HapticLink
+from interact.last_push import LastPush
 from interact.loop import LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Router
@@ -177,6 +178,7 @@ class Session:
             self._leave_realtime()
             raise
         self._commands_at = sorted(opts.commands_at)
+        self.last_push = LastPush(opts.n_characters, len(self.slots), self.dt)
 
     # -- set-up -------------------------------------------------------------------------
     def _open_devices(self) -> None:
@@ -452,7 +454,7 @@ class Session:
         t_loop = t_loop_ns * 1e-9
         rec = self.recorder
         world = self.world
-        applied = self.router.apply(world, world.state(), t_route)
+        applied = self.last_push.step(world, self.router.apply(world, world.state(), t_route))
         haptics = self.haptics
         forces = haptics.apply() if haptics is not None else None
         world.step()
@@ -564,8 +566,9 @@ class Session:
             self._command(str(cmd), t_loop_ns)
 
     def _command(self, cmd: str, t_loop_ns: int) -> None:
-        """stop, pause, resume, reset (recorded, so that a replay does the same), and
-        ``speed X`` (pacing only: X times real time, e.g. 0.25 for slow motion)."""
+        """stop, pause, resume, reset, replay (the last push: interact.last_push) (recorded,
+        so that a replay does the same), and ``speed X`` (pacing only: X times real time,
+        e.g. 0.25 for slow motion)."""
         if cmd == "stop":
             self.stop("stop command")
             return
@@ -579,7 +582,7 @@ class Session:
                 self._event("command", None, cmd)
             return
         armed = [i for i, s in enumerate(self.slots) if s.entry.armed_by == cmd]
-        if cmd not in ("pause", "resume", "reset") and not armed:
+        if cmd not in ("pause", "resume", "reset", "replay") and not armed:
             return
         self._event("command", None, cmd)
         if armed:
@@ -589,6 +592,8 @@ class Session:
             self._pause(t_loop_ns)
         elif cmd == "resume":
             self.paused = False
+        elif cmd == "replay":
+            self.last_push.replay(self.world)
         else:
             self._reset()
 
@@ -655,6 +660,7 @@ class Session:
 
     def _publish(self, running: bool = True) -> None:
         a = self.applied
+        lp = self.last_push
         d = len(self.slots)
         zeros_d = np.zeros((d, 3))
         status = self._last_status
@@ -672,7 +678,8 @@ class Session:
             loop_rate_hz=self.stats.rate_hz,
             lateness_p99_us=status["lateness_us"]["p99"] if status else 0.0,
             overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
-            status=status if fresh else None, devices=self._device_snapshot())
+            status=status if fresh else None, devices=self._device_snapshot(),
+            push=(lp.pushes, lp.replays, lp.replaying, lp.t0))
 
     def _device_snapshot(self) -> dict[str, np.ndarray]:
         """The per-device snapshot fields: switched off, and the proxies of handles."""

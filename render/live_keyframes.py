@@ -7,6 +7,9 @@ fades carry over, so nothing jumps but the poses) and the HUD says "keyframes re
 broken one leaves the last good set in place and the HUD shows the one-line error until the
 file is fixed. The set before the last reload is kept, and :meth:`toggle_ghost` draws its
 pose beside each character ("ghost"), doing the same motion, to compare before and after.
+When the session replays its last push (interact.last_push), :meth:`follow` takes the poses
+back to where they were when that push began, so the replayed reaction is posed as the first
+one was, with the set of now.
 """
 
 from __future__ import annotations
@@ -40,6 +43,8 @@ class LiveKeyframes:
         self.ghost = False
         self.error = ""
         self.reloads = 0
+        self._pushes = self._replays = 0  # the session's counts, as last seen
+        self._at_push: KeyframePoser | None = None  # the poses' state when the push began
         self._note_until = -math.inf
         self._next_poll = clock() + POLL_S
         self._load()
@@ -89,6 +94,21 @@ class LiveKeyframes:
             self.reloads += 1
             self._note_until = now + SHOW_S if had else -math.inf
             self._stamp = self._stamps()  # the skeleton the set names now
+
+    def follow(self, pushes: int, replays: int, replaying: bool) -> None:
+        """Before posing a snapshot: keep the pose state of the moment the last push began
+        (``pushes`` went up), and go back to it when that push is replayed (``replays`` went
+        up); both sets, the current and the ghost's, continue from it."""
+        pushed, replayed = pushes != self._pushes, replays != self._replays
+        self._pushes, self._replays = pushes, replays
+        if pushed and (replaying or not replayed):  # the push came first (or alone)
+            self._at_push = self.poser.fork() if self.poser is not None else None
+        if replayed and self._at_push is not None:
+            for poser in (self.poser, self.previous):
+                if poser is not None:
+                    poser.continue_from(self._at_push)
+        if pushed and replayed and not replaying:  # a push after the replay ended it
+            self._at_push = self.poser.fork() if self.poser is not None else None
 
     def toggle_ghost(self) -> None:
         self.ghost = not self.ghost

@@ -8,6 +8,7 @@ from a test. The renderer never steps anything: it draws the latest snapshot it 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -143,6 +144,13 @@ class KeyframePoser:
         if old.weights is not None and old.weights.shape[1] == len(self.space.kset.behaviors):
             anim.weights = old.weights.copy()
         self._animator = anim
+
+    def fork(self) -> KeyframePoser:
+        """A copy in this one's place in time that goes on by itself: a moment to come back
+        to with :meth:`continue_from` (replaying a push)."""
+        twin = copy.copy(self)
+        twin.continue_from(self)
+        return twin
 
     def __call__(self, snap: Snapshot) -> np.ndarray | None:
         from sim.correspondence import Animator, behavior_indices

@@ -2,13 +2,13 @@
 
 The window never steps the simulation. The live session gives it a :class:`Snapshot` each
 frame (:meth:`Window.draw`) and reads back what the user asked for (:meth:`Window.events`:
-``pause``, ``reset``, ``slow``, ``impacts``, ``ghost``, ``quit``); the session decides what
-they mean.
+``pause``, ``reset``, ``slow``, ``impacts``, ``ghost``, ``replay``, ``quit``); the session
+decides what they mean.
 Mouse: drag a character to push it (a spring from the picked body point to the cursor, sent
 as ``mouse://`` samples through a :class:`render.mouse.Poker`), drag elsewhere (or with the
 right button) to orbit, middle-drag to pan, scroll to zoom.
 Keys: Space pause, R reset, S slow motion, H HUD, F follow, C camera home, I the paper's
-impacts, G the ghost of the previous keyframe set, Esc/Q quit.
+impacts, G the ghost of the previous keyframe set, P replay the last push, Esc/Q quit.
 """
 
 from __future__ import annotations
@@ -31,15 +31,15 @@ from render.scene import Scene
 from render.snapshot import SceneBuilder, Snapshot, hud_blocks
 
 HELP = ("drag body: push   drag: orbit   middle: pan   scroll: zoom\n"
-        "space: pause   r: reset   s: slow motion   i: impacts   g: ghost   h: HUD   "
-        "f: follow   c: camera   esc: quit")
+        "space: pause   r: reset   s: slow motion   i: impacts   p: replay push   g: ghost\n"
+        "h: HUD   f: follow   c: camera   esc: quit")
 ORBIT_RAD_PER_PX = 0.006
 SLOW_FACTOR = 0.25
 
 _KEYS = {
     glfw.KEY_SPACE: "pause", glfw.KEY_R: "reset", glfw.KEY_S: "slow", glfw.KEY_I: "impacts",
     glfw.KEY_ESCAPE: "quit", glfw.KEY_Q: "quit", glfw.KEY_H: "hud", glfw.KEY_F: "follow",
-    glfw.KEY_C: "camera", glfw.KEY_G: "ghost",
+    glfw.KEY_C: "camera", glfw.KEY_G: "ghost", glfw.KEY_P: "replay",
 }
 
 

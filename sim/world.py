@@ -8,13 +8,17 @@ MuJoCo's, so identical inputs give identical trajectories.
 
 from __future__ import annotations
 
+import copy
+from dataclasses import dataclass, replace
+from typing import Any
+
 import mujoco
 import numpy as np
 
 from common.errors import UserError
 from sim import model as _model
 from sim.ai import CharacterAI
-from sim.config import SimConfig
+from sim.config import TABLES, SimConfig
 from sim.controller import Controller, Kinematics
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import ProxyBody, build_model
@@ -25,11 +29,31 @@ _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
 # MuJoCo warnings whose ``lastinfo`` is the index of the DOF that went bad
 _DOF_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
                  mujoco.mjtWarning.mjWARN_BADQVEL)
+# what mj_step reads: the full physics (time, qpos, qvel, act, ...), the user inputs
+# (xfrc_applied, ...) and the solver's warm start, so a restored world steps bit for bit alike
+_STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+# World attributes that are the world's structure or views into MuJoCo's data, not its state
+_STRUCTURE = frozenset(("cfg", "n", "model", "layout", "data", "_xpos", "_xquat", "_xmat",
+                        "_qvel", "_xfrc", "_warnings"))
+LIVE_TABLES = ("controller", "ai", "impacts")
+"""The config tables a running world takes over (:meth:`World.reconfigure`); the others
+(and ``[controller] enabled``) build the model or decide what exists: a new world."""
 
 
 class UnstableSimulation(UserError):
     """MuJoCo warned during a step (a huge force, a full contact buffer): it would have reset
     the world or dropped contacts, so the world refuses to go on instead."""
+
+
+@dataclass(frozen=True)
+class WorldState:
+    """A moment of a world, to go on from exactly (:meth:`World.restore_state`): MuJoCo's
+    integration state and the friction it was stepping with, and the project's own (the
+    controller and its state machine, the AI, held forces, scheduled impacts)."""
+
+    physics: np.ndarray
+    geom_condim: np.ndarray
+    own: dict[str, Any]
 
 
 class World:
@@ -110,6 +134,46 @@ class World:
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0
         self.held_torque[:] = 0.0
+
+    # -- saving and restoring -----------------------------------------------------------------
+    def save_state(self) -> WorldState:
+        """Everything the next steps depend on (see :class:`WorldState`), copied."""
+        physics = np.empty(mujoco.mj_stateSize(self.model, _STATE_SPEC))
+        mujoco.mj_getState(self.model, self.data, physics, _STATE_SPEC)
+        own = {k: v for k, v in vars(self).items() if k not in _STRUCTURE}
+        return WorldState(physics, self.model.geom_condim.copy(),
+                          copy.deepcopy(own, {id(self.cfg): self.cfg}))
+
+    def restore_state(self, saved: WorldState) -> None:
+        """Go back to ``saved`` (of this world, or of one built alike): the same inputs then
+        give the same steps, bit for bit. ``saved`` stays as it is, to restore again."""
+        if saved.physics.shape != (mujoco.mj_stateSize(self.model, _STATE_SPEC),):
+            raise ValueError("the saved state is of a different world")
+        for k, v in copy.deepcopy(saved.own, {id(self.cfg): self.cfg}).items():
+            setattr(self, k, v)
+        self.model.geom_condim[:] = saved.geom_condim
+        mujoco.mj_setState(self.model, self.data, saved.physics, _STATE_SPEC)
+        mujoco.mj_forward(self.model, self.data)  # positions of bodies for the readers
+        for part in (self.controller, self.ai):  # the settings of now, the state of then
+            if part is not None and part.cfg is not self.cfg:
+                _go_on_with(part, self.cfg)
+
+    def reconfigure(self, cfg: SimConfig) -> list[str]:
+        """Go on with ``cfg``'s :data:`LIVE_TABLES` (the controller's gains anew, its state
+        machine where it is); returns the other tables that differ from this world's, which
+        it leaves as they are (they need a new world)."""
+        old = self.cfg
+        restart = [t for t in (*TABLES, "objects")
+                   if t not in LIVE_TABLES and getattr(cfg, t) != getattr(old, t)]
+        if cfg.controller.enabled != old.controller.enabled:
+            restart.append("controller.enabled")
+        self.cfg = replace(old, controller=replace(cfg.controller,
+                                                   enabled=old.controller.enabled),
+                           ai=cfg.ai, impacts=cfg.impacts)
+        for part in (self.controller, self.ai):
+            if part is not None:
+                _go_on_with(part, self.cfg)
+        return restart
 
     # -- stepping -----------------------------------------------------------------------
     def step(self) -> None:
@@ -243,6 +307,33 @@ class World:
         """Positions (K, 3) and orientations (K, 4) of the extra objects."""
         ids = self.layout.object_body
         return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
+
+
+def _go_on_with(part: Any, cfg: SimConfig) -> None:
+    """The controller or the AI ``part`` going on with ``cfg``: what its constructor derives
+    from the config (gains, limits) is taken from a new one built on ``cfg``; the rest, on
+    which new ones built on either config agree, is its state, and stays."""
+    kind = type(part)
+    before, after = vars(kind(part.cfg, part.n)), vars(kind(cfg, part.n))
+    for k, v in after.items():
+        if not _same(before.get(k), v):
+            setattr(part, k, v)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal values: arrays element by element, plain objects attribute by attribute."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and \
+            a.shape == b.shape and bool(np.array_equal(a, b))
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, list | tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if hasattr(a, "__dict__") and type(a).__eq__ is object.__eq__:
+        return _same(vars(a), vars(b))
+    return bool(a == b)
 
 
 class _ImpactTable:

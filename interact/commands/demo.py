@@ -31,7 +31,8 @@ DEMO_IMPACTS = (
 
 HEADLESS_DURATION = 12.0  # s simulated
 HINT = ["interact demo: drag the character to push it",
-        "I: the paper's impacts (Figure 9, one every 3 s), I again to stop"]
+        "I: the paper's impacts (Figure 9, one every 3 s), I again to stop",
+        "P: replay the last push (edit the keyframes, save, P again); G: the old set's ghost"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,7 +80,8 @@ def _windowed(args: argparse.Namespace) -> int:
 
     cfg, _, _ = load_session_config(args.config)
     print(f"interact demo: one character of {cfg.source} in a window: drag it to push it, "
-          "I for the paper's impacts, space pause, R reset, Esc quit", flush=True)
+          "I for the paper's impacts, P replay the last push, space pause, R reset, Esc quit",
+          flush=True)
     opts = SessionOptions(sim=cfg, n_characters=1, clock="wall", duration=args.duration,
                           source="demo", argv=sys.argv[1:])
     return finish(run_windowed(opts, title="interact demo", hint=HINT,
