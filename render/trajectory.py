@@ -310,11 +310,13 @@ def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = 
 
 
 def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
-                    ids: Sequence[int] | None = None) -> list[Clip]:
+                    ids: Sequence[int] | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> list[Clip]:
     """The characters as they are displayed, one :class:`sim.clip.Clip` each (``ids``:
     which; default all), sampled at ``fps`` over the trajectory: the rigid body's frame and
     the keyframe set's pose through the correspondence function, what the renderer draws.
-    The one place exports take their poses from."""
+    The one place exports take their poses from. ``progress(done, total)`` after each frame
+    posed."""
     from render.snapshot import KeyframePoser
 
     poser = KeyframePoser(keyframes)
@@ -326,7 +328,11 @@ def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
                             f"{', '.join(map(str, known))})")
     chars = list(range(len(known))) if ids is None else [known.index(i) for i in ids]
     times = traj.frame_times(fps)
-    snaps = list(posed(traj, times, poser))
+    snaps = []
+    for snap in posed(traj, times, poser):
+        snaps.append(snap)
+        if progress is not None:
+            progress(len(snaps), len(times))
     rest = np.broadcast_to(skel.offsets[0], (len(times), 3))
     clips = []
     for c in chars:

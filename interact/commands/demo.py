@@ -126,6 +126,7 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     import numpy as np
 
     from common.errors import UserError
+    from common.progress import Progress
     from render.camera import Camera
     from render.offscreen import parse_size
     from render.trajectory import Trajectory, contact_sheet, render_trajectory
@@ -139,7 +140,14 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     video = out / "demo.mp4"
     # From the front-left and a little above: the pushes run mostly along z.
     camera = Camera(azimuth=math.radians(55.0), elevation=math.radians(18.0))
+    bar = Progress(None, "render demo.mp4", unit="frames")
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.set(done)
+
     frames = render_trajectory(traj, video, size=parse_size(args.size), fps=args.fps,
-                               camera=camera, pose_fn=poser)
+                               camera=camera, pose_fn=poser, progress=progress)
+    bar.close()
     sheet = contact_sheet(traj, out / "demo.png", camera=camera, pose_fn=poser)
     print(f"wrote {video} ({frames} frames) and {sheet}")

@@ -13,6 +13,7 @@ import argparse
 from common.errors import UserError
 from common.paths import check_not_input
 from interact.commands import add_damaged_option
+from common.progress import Progress
 from interact.commands.keyframes import add_keyframes_option
 
 FORMATS = ("gltf", "bvh")
@@ -39,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_keyframes_option(p)
     p.add_argument("--csv", metavar="DIR", help="a recording's channels as CSV files here")
     add_damaged_option(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar or lines")
     p.set_defaults(func=run)
 
 
@@ -61,7 +63,14 @@ def run(args: argparse.Namespace) -> int:
     ids = [args.character] if args.character is not None else None
     if args.what == "bvh" and ids is None:
         ids = [int(traj.ids[0])]
-    clips = displayed_clips(traj, args.fps, args.keyframes, ids)
+    bar = Progress(None, "export", unit="frames", quiet=args.quiet)
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.set(done)
+
+    clips = displayed_clips(traj, args.fps, args.keyframes, ids, progress=progress)
+    bar.close()
     if args.what == "gltf":
         from sim.gltf_io import write_gltf
 
