@@ -296,6 +296,14 @@ def node_names(skel: Skeleton, prefix: str = "") -> list[str]:
     return [prefix + BODY_NODE] + [prefix + n for n in skel.names]
 
 
+def gltf_path(out: str | Path) -> Path:
+    """``out`` as a glTF file name (.glb or .gltf), checked before any work is done."""
+    out = Path(out)
+    if out.suffix.lower() not in (".glb", ".gltf"):
+        raise UserError(f"--out {out}: give a .glb or .gltf file")
+    return out
+
+
 def write_gltf(skel: Skeleton, clips: list[Clip], out: str | Path) -> Path:
     """Clips as a glTF 2.0 file (``.glb``, or ``.gltf`` with the data embedded): per clip a
     character (nodes ``body`` → ``pelvis`` → … , prefixed ``<clip name>:`` when there are
@@ -309,9 +317,7 @@ def write_gltf(skel: Skeleton, clips: list[Clip], out: str | Path) -> Path:
     """
     import pygltflib as g
 
-    out = Path(out)
-    if out.suffix.lower() not in (".glb", ".gltf"):
-        raise UserError(f"--out {out}: give a .glb or .gltf file")
+    out = gltf_path(out)
     blob = bytearray()
     gltf = g.GLTF2(scene=0, scenes=[g.Scene(nodes=[])], asset=g.Asset(
         generator="interact export gltf", version="2.0"))

@@ -12,8 +12,8 @@ import argparse
 
 from common.errors import UserError
 from common.paths import check_not_input
-from interact.commands import add_damaged_option
 from common.progress import Progress
+from interact.commands import add_damaged_option
 from interact.commands.keyframes import add_keyframes_option
 
 FORMATS = ("gltf", "bvh")
@@ -58,6 +58,10 @@ def run(args: argparse.Namespace) -> int:
     from render.trajectory import displayed_clips
     from sim.keyframes import load_keyframe_set
 
+    if args.what == "gltf":
+        from sim.gltf_io import gltf_path
+
+        gltf_path(args.out)  # a wrong name fails now, not after the posing
     traj = load_trajectory(args.file, args.allow_damaged)
     skel = load_keyframe_set(args.keyframes).skeleton
     ids = [args.character] if args.character is not None else None
