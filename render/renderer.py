@@ -182,7 +182,6 @@ class Renderer:
             mesh.draw(scene.capsules[pick])
             drawn &= ~pick
         self.box.draw(scene.boxes)
-        self.arrow.draw(scene.arrows)
         ctx.disable(moderngl.CULL_FACE)
 
         # 4. sky, only where nothing was drawn (depth still at the far plane)
@@ -192,7 +191,19 @@ class Renderer:
         self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
         ctx.depth_func = "<"
 
-        # 5. HUD
+        # 5. on top of everything (a push from behind stays visible): arrows, then the
+        # overlay's markers, blended by their alpha (held arrows fade out)
+        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.enable(moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        self.arrow.draw(scene.arrows)
+        self.capsule_lods[0][0].draw(scene.on_top)
+        ctx.disable(moderngl.BLEND)
+        ctx.disable(moderngl.CULL_FACE)
+        ctx.enable(moderngl.DEPTH_TEST)
+
+        # 6. HUD
         if self.hud_visible and scene.hud:
             ctx.disable(moderngl.DEPTH_TEST)
             ctx.enable(moderngl.BLEND)

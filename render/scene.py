@@ -132,6 +132,7 @@ class Scene:
     capsules: np.ndarray = field(default_factory=_empty)
     boxes: np.ndarray = field(default_factory=_empty)
     arrows: np.ndarray = field(default_factory=_empty)
+    on_top: np.ndarray = field(default_factory=_empty)  # capsule-mesh markers over everything
     owners: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
     casts: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     hud: list[tuple[str, str]] = field(default_factory=list)
@@ -150,6 +151,10 @@ class Scene:
 
     def add_arrows(self, rows: np.ndarray) -> None:
         self.arrows = np.concatenate([self.arrows, rows])
+
+    def add_on_top(self, rows: np.ndarray) -> None:
+        """Capsule-mesh rows drawn over everything, never hidden (impact points, overlay)."""
+        self.on_top = np.concatenate([self.on_top, rows])
 
     def casters(self) -> np.ndarray:
         """The shadow-casting capsule-mesh instances and every box, as soft-shadow casters."""

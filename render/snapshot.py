@@ -21,12 +21,16 @@ from render import scene as S
 from render.character import CharacterModel
 from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
 
-# Force arrows: length per newton, with a floor so that a light touch still shows.
+# Force arrows, drawn on top of everything in a colour no character wears (render.character:
+# shirts, skin, hair, trousers): length by the push's impulse where it is known (a recorded
+# push, as a whole), else by the force; never shorter than a body's half width.
+ARROW_M_PER_NS = 1.0 / 100.0  # m per N·s: the paper's strong push (600 N, 0.1 s) is 0.6 m
 ARROW_M_PER_N = 1.0 / 1000.0
-ARROW_MIN_LENGTH = 0.12
-ARROW_MAX_LENGTH = 2.0
-ARROW_RADIUS = 0.016
-ARROW_COLOR = (0.95, 0.18, 0.10)
+ARROW_MIN_LENGTH = 0.3
+ARROW_MAX_LENGTH = 1.5
+ARROW_RADIUS = 0.025
+ARROW_COLOR = (0.62, 1.0, 0.05)  # lime
+IMPACT_RADIUS = 0.04  # m: the marker at the impact point
 POKE_COLOR = (1.0, 0.78, 0.10)
 FORCE_EPS = 1e-6  # N: below this a force counts as absent
 BOX_COLOR = (0.66, 0.52, 0.36)
@@ -50,6 +54,9 @@ class Snapshot:
     or None, drawn as spheres of ``proxy_radius`` (the size they collide with; a marker of
     ``PROXY_RADIUS`` when not given).
     ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
+    ``arrows`` are the force arrows to draw when the sender knows more than the force now (a
+    recorded push, held after it ended): per character (force (N, 3), point (N, 3), impulse
+    N·s (N,), alpha (N,)), alpha 0 = none; None: draw the forces acting now.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
 
@@ -68,6 +75,7 @@ class Snapshot:
     proxy: np.ndarray | None = None
     proxy_radius: np.ndarray | float | None = None
     poke: tuple[np.ndarray, np.ndarray] | None = None
+    arrows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
     status: list[str] = field(default_factory=list)
 
     @property
@@ -87,7 +95,9 @@ class Snapshot:
                         rdot=cut(self.rdot), theta=cut(self.theta),
                         joint_quats=cut(self.joint_quats), state=cut(self.state),
                         behavior=cut(self.behavior), force=cut(self.force),
-                        point=cut(self.point))
+                        point=cut(self.point),
+                        arrows=None if self.arrows is None else tuple(
+                            a[rows] for a in self.arrows))
 
     def acting(self) -> np.ndarray:
         """(N,) bool: characters with an external force on them now."""
@@ -97,16 +107,26 @@ class Snapshot:
 
 
 def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLOR,
-                 pull: bool = False) -> np.ndarray:
-    """Arrows along the forces, length growing linearly with magnitude (``ARROW_M_PER_N``,
-    between the min and max lengths): ending at the application points (a push), or with
-    ``pull`` starting there (the mouse's spring, which pulls toward the cursor)."""
+                 pull: bool = False, impulse: np.ndarray | None = None,
+                 alpha: np.ndarray | float = 1.0) -> np.ndarray:
+    """Arrows along the forces, their length growing linearly with the push's ``impulse``
+    (N·s, ``ARROW_M_PER_NS``) or, without one, with the force (``ARROW_M_PER_N``), between
+    the min and max lengths: ending at the application points (a push), or with ``pull``
+    starting there (the mouse's spring, which pulls toward the cursor). ``alpha`` fades."""
     f = np.asarray(force, float).reshape(-1, 3)
     mag = np.linalg.norm(f, axis=1)
-    length = np.clip(mag * ARROW_M_PER_N, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
+    size = mag * ARROW_M_PER_N if impulse is None else np.asarray(impulse) * ARROW_M_PER_NS
+    length = np.clip(size, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
     v = f / np.maximum(mag, 1e-12)[:, None] * length[:, None]
     tip = np.asarray(point, float).reshape(-1, 3) + (v if pull else 0.0)
-    return S.arrows(tip, v, ARROW_RADIUS, color)
+    return S.arrows(tip, v, ARROW_RADIUS, _rgba(color, alpha, len(f)))
+
+
+def _rgba(color: tuple, alpha: np.ndarray | float, k: int) -> np.ndarray:
+    out = np.empty((k, 4), np.float32)
+    out[:, :3] = color[:3]
+    out[:, 3] = alpha
+    return out
 
 
 class KeyframePoser:
@@ -216,10 +236,7 @@ class SceneBuilder:
             rows, owners, casts = self.model.instances(snap.r, snap.quat, self.joints(snap),
                                                        snap.char_ids())
             scene.add_capsules(rows, owners, casts)
-        on = snap.acting()
-        if on.any():
-            scene.add_arrows(force_arrows(snap.point[on], snap.force[on]))
-            scene.add_capsules(S.spheres(snap.point[on], 0.02, ARROW_COLOR))
+        self._add_force_arrows(scene, snap)
         if snap.poke is not None:
             p, f = snap.poke
             scene.add_arrows(force_arrows(p, f, POKE_COLOR, pull=True))
@@ -238,6 +255,24 @@ class SceneBuilder:
             scene.add_capsules(S.spheres(np.asarray(snap.proxy), radius, PROXY_COLOR))
         scene.hud = hud if hud is not None else hud_blocks(snap)
         return scene
+
+    @staticmethod
+    def _add_force_arrows(scene: S.Scene, snap: Snapshot) -> None:
+        """The arrows the snapshot holds (a push held and fading), else the forces acting
+        now; each with its impact point marked."""
+        if snap.arrows is not None:
+            force, point, impulse, alpha = snap.arrows
+            on = alpha > 0
+            impulse, alpha = impulse[on], alpha[on]
+        else:
+            force, point = snap.force, snap.point
+            on = snap.acting()
+            impulse, alpha = None, np.ones(int(on.sum()))
+        if not on.any():
+            return
+        scene.add_arrows(force_arrows(point[on], force[on], impulse=impulse, alpha=alpha))
+        scene.add_on_top(S.spheres(point[on], IMPACT_RADIUS,
+                                   _rgba(ARROW_COLOR, alpha, int(on.sum()))))
 
 
 def hud_blocks(snap: Snapshot, extra: list[str] | None = None) -> list[tuple[str, str]]:

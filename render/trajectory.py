@@ -3,11 +3,14 @@
 The trajectory CSV (sim/trajectory.py, columns in SIM_API.md) is regrouped into (T, N, ...)
 arrays; a frame at any time interpolates between the two samples around it (positions
 linearly, orientations by normalised lerp) and shows the force of the sample at or before it,
-so an arrow is drawn exactly while the file says a force acts.
+so an arrow is drawn while the file says a force acts, and held ``ARROW_HOLD_S`` after it,
+fading: a 0.1 s push lasts 3 frames of a 30 fps video, too short to see. The arrow's length
+is the push's impulse (the whole push's: the file knows it).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -22,6 +25,7 @@ from sim.clip import Clip
 from sim.state import CharacterState
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
+ARROW_HOLD_S = 0.5  # s a push's arrow stays after the push, fading out
 BODY_HEIGHT = 1.5  # m, for framing the camera around characters
 COMPARE_GAP = 1.8  # m between characters compared side by side
 
@@ -47,6 +51,47 @@ class Trajectory:
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0])
+
+    @functools.cached_property
+    def pushes(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Each character's pushes (runs of samples with a force): (T, N) index of the last
+        push begun at or before each sample (-1: none yet), and per push its ``end`` time
+        (when the force stopped), ``impulse`` (N·s, sample-and-hold), and the ``force`` and
+        ``point`` of its strongest sample."""
+        mag = np.linalg.norm(self.force, axis=-1)  # (T, N)
+        on = mag > 0
+        dt = np.diff(self.t, append=self.t[-1])
+        last = np.full(on.shape, -1)
+        rows: dict[str, list] = {"end": [], "impulse": [], "force": [], "point": []}
+        for c in range(on.shape[1]):
+            edges = np.diff(np.concatenate([[0], on[:, c].astype(int), [0]]))
+            for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1),
+                            strict=True):
+                k = a + int(np.argmax(mag[a:b, c]))
+                last[a:, c] = len(rows["end"])
+                rows["end"].append(self.t[min(b, len(self.t) - 1)])
+                rows["impulse"].append(float(np.sum(mag[a:b, c] * dt[a:b])))
+                rows["force"].append(self.force[k, c])
+                rows["point"].append(self.point[k, c])
+        table = {k: np.array(v, float) for k, v in rows.items()}
+        for k in ("force", "point"):
+            table[k] = table[k].reshape(-1, 3)
+        return last, table
+
+    def arrows_at(self, t: float, i: int) -> tuple[np.ndarray, ...]:
+        """The arrows at time ``t`` (sample ``i`` at or before it): each character's latest
+        push while it acts, then fading over ``ARROW_HOLD_S``; see :class:`Snapshot`."""
+        last, p = self.pushes
+        n = last.shape[1]
+        force, point = np.zeros((n, 3)), np.zeros((n, 3))
+        impulse, alpha = np.zeros(n), np.zeros(n)
+        for c in np.flatnonzero(last[i] >= 0):
+            k = last[i, c]
+            after = t - p["end"][k]
+            if after < ARROW_HOLD_S:
+                alpha[c] = 1.0 if after <= 0 else 1.0 - after / ARROW_HOLD_S
+                force[c], point[c], impulse[c] = p["force"][k], p["point"][k], p["impulse"][k]
+        return force, point, impulse, alpha
 
     @classmethod
     def from_columns(cls, cols: dict[str, np.ndarray], source: str = "") -> Trajectory:
@@ -123,7 +168,8 @@ class Trajectory:
         return Snapshot(t=t, r=r, quat=q, ids=self.ids, rdot=self.rdot[i], theta=self.theta[i],
                         state=list(self.state[i]),
                         behavior=list(self.behavior[i]), force=self.force[i],
-                        point=self.point[i], status=list(self.notes))
+                        point=self.point[i], arrows=self.arrows_at(t, i),
+                        status=list(self.notes))
 
     def frame_times(self, fps: float, speed: float = 1.0) -> np.ndarray:
         """Frame times at ``fps`` of output video (``speed`` < 1: slow motion); the first

@@ -13,8 +13,15 @@ from interact.cli import main
 from interact.trajectories import load_trajectory
 from render.camera import Camera
 from render.offscreen import probe_video
-from render.snapshot import KeyframePoser, SceneBuilder
-from render.trajectory import contact_sheet, key_times, render_trajectory
+from render.snapshot import (
+    ARROW_M_PER_NS,
+    ARROW_MAX_LENGTH,
+    ARROW_MIN_LENGTH,
+    IMPACT_RADIUS,
+    KeyframePoser,
+    SceneBuilder,
+)
+from render.trajectory import ARROW_HOLD_S, contact_sheet, key_times, render_trajectory
 
 from .test_headless import H, W, silhouette
 
@@ -76,7 +83,7 @@ def test_push_moves_and_tilts_the_silhouette_as_the_trajectory_says(off, push_cs
     assert axis_gap(a1, a0) > math.radians(20)
 
 
-def test_force_arrow_shows_while_the_force_acts_and_not_after(off, push_csv):
+def test_force_arrow_shows_while_the_force_acts_then_fades_out(off, push_csv):
     traj = load_trajectory(push_csv)
     acting = np.linalg.norm(traj.force[:, 0], axis=1) > 0
     on = traj.t[acting]
@@ -84,24 +91,37 @@ def test_force_arrow_shows_while_the_force_acts_and_not_after(off, push_csv):
     builder = SceneBuilder()
     cam = Camera(target=np.array([0.0, 0.8, 0.0]), distance=3.5, azimuth=math.radians(60),
                  follow=False)
-    for t, expect in ((on[0] - 0.05, False), (on[len(on) // 2], True), (on[-1] + 0.05, False),
-                      (on[-1] + 0.5, False)):
+    end = traj.pushes[1]["end"][0]
+    alphas = []
+    for t, expect in ((on[0] - 0.05, False), (on[len(on) // 2], True), (end + 0.1, True),
+                      (end + 0.4, True), (end + ARROW_HOLD_S + 0.05, False)):
         snap = traj.snapshot(float(t))
         scene = builder.build(snap, hud=[])
         assert (len(scene.arrows) > 0) == expect, t
+        assert (len(scene.on_top) > 0) == expect  # the impact point, never hidden
         if expect:
+            alphas.append(float(scene.arrows[0, 20]))
+        if expect and len(alphas) == 1:
             with_arrow = off.render(scene, cam).astype(int)
             scene.arrows = scene.arrows[:0]
             without = off.render(scene, cam).astype(int)
             changed = np.abs(with_arrow - without).sum(axis=2) > 30
             ys, xs = np.nonzero(changed)
             assert len(xs) > 30
-            # the arrow is drawn at the application point the file gives, along the force
-            tip = cam.project(snap.point[0], W, H)
-            tail = cam.project(snap.point[0] - snap.force[0] / 1000.0, W, H)
+            # the arrow ends at the application point the file gives, along the force, as
+            # long as the push's impulse says (600 N for 0.1 s: 60 N s -> 0.6 m)
+            impulse = traj.pushes[1]["impulse"][0]
+            assert impulse == pytest.approx(np.sum(np.linalg.norm(traj.force[acting, 0], axis=1)
+                                                   * np.diff(traj.t)[acting[:-1]]), rel=0.01)
+            length = np.clip(impulse * ARROW_M_PER_NS, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
+            unit = snap.force[0] / np.linalg.norm(snap.force[0])
+            # (the impact marker covers the last IMPACT_RADIUS of it, in both renders)
+            tip = cam.project(snap.point[0] - unit * 1.5 * IMPACT_RADIUS, W, H)
+            tail = cam.project(snap.point[0] - unit * length, W, H)
             d = np.hypot(xs - tip[0], ys - tip[1])
             assert d.min() < 4
             assert np.hypot(xs - tail[0], ys - tail[1]).min() < 4
+    assert alphas[0] == 1.0 > alphas[1] > alphas[2] > 0  # held after the push, fading
 
 
 def test_keyframe_pose_changes_the_falling_body(off, push_csv):
@@ -198,3 +218,20 @@ def test_trajectory_from_world_states_matches_the_csv(tmp_path):
     for name in ("r", "quat", "rdot", "theta", "force", "point"):
         assert np.allclose(getattr(mem, name), getattr(disk, name), rtol=1e-5, atol=1e-5), name
     assert np.linalg.norm(mem.force[:, 1], axis=1).max() > 0 and not mem.force[:, 0].any()
+
+
+def test_a_push_from_behind_shows_in_a_colour_no_character_wears(off):
+    from render.character import COLORS, SHIRTS
+    from render.snapshot import ARROW_COLOR, Snapshot
+
+    worn = np.vstack([SHIRTS, np.array(list(COLORS.values()))])
+    assert np.linalg.norm(worn - ARROW_COLOR, axis=1).min() > 0.4
+    cam = Camera(target=np.array([0.0, 1.0, 0.0]), distance=3.0, azimuth=0.0, follow=False)
+    behind = np.array([[0.0, 1.1, -0.12]])  # on the character's back, seen from the front
+    snap = Snapshot(t=0.0, r=np.array([[0.0, 0.75, 0.0]]), quat=np.array([[1.0, 0, 0, 0]]),
+                    force=np.array([[0.0, 0.0, 600.0]]), point=behind)
+    image = off.render(SceneBuilder().build(snap, hud=[]), cam).astype(float) / 255
+    lime = np.linalg.norm(image[..., :3] - np.array(ARROW_COLOR), axis=-1) < 0.35
+    tip = cam.project(behind[0], W, H)
+    ys, xs = np.nonzero(lime)
+    assert len(xs) > 20 and np.hypot(xs - tip[0], ys - tip[1]).min() < 6  # over the body
