@@ -26,6 +26,7 @@ from sim.state import CharacterState
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 ARROW_HOLD_S = 0.5  # s a push's arrow stays after the push, fading out
+FOLLOW_TAU_S = 0.2  # s, each of the follow camera's two low-pass poles
 BODY_HEIGHT = 1.5  # m, for framing the camera around characters
 COMPARE_GAP = 1.8  # m between characters compared side by side
 
@@ -200,7 +201,8 @@ def side_by_side(traj: Trajectory, copies: int, camera: Camera, gap: float = COM
 
 def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarray:
     """Camera targets (F, 3) for frames at ``times``. With ``follow``, one character is
-    followed (its centre smoothed over ~0.4 s so the view glides) and several are framed
+    followed (its centre through a causal low-pass, two poles of ``FOLLOW_TAU_S``, so the
+    view glides but never moves before the character does) and several are framed
     together, still; with ``auto_distance`` the distance is set so that the whole clip stays
     in view."""
     pts = traj.r.reshape(-1, 3)
@@ -216,15 +218,14 @@ def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarra
         center = (lo + hi) / 2
         center[1] = BODY_HEIGHT * 0.5
         return np.tile(center, (len(times), 1))
-    dt = 1 / 30  # smooth on a regular grid, then read it at the frame times
+    dt = 1 / 120  # filter on a regular grid, then read it at the frame times
     grid = np.arange(traj.t[0], traj.t[-1] + dt, dt)
     com = np.array([traj.snapshot(t).r[0] for t in grid])
-    sigma = 0.4 / dt
-    k = np.arange(-int(3 * sigma), int(3 * sigma) + 1)
-    w = np.exp(-0.5 * (k / sigma) ** 2)
-    padded = np.pad(com, ((len(k) // 2, len(k) // 2), (0, 0)), mode="edge")
-    smooth = np.stack([np.convolve(padded[:, a], w / w.sum(), mode="valid") for a in range(3)],
-                      axis=1)
+    gain = 1.0 - math.exp(-dt / FOLLOW_TAU_S)
+    smooth = com.copy()
+    for _ in range(2):  # each pass sees only the past: smooth[k] uses com[:k + 1]
+        for k in range(1, len(smooth)):
+            smooth[k] = smooth[k - 1] + gain * (smooth[k] - smooth[k - 1])
     out = np.stack([np.interp(times, grid, smooth[:, a]) for a in range(3)], axis=1)
     out[:, 1] = BODY_HEIGHT * 0.5
     return out

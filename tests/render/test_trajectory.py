@@ -235,3 +235,22 @@ def test_a_push_from_behind_shows_in_a_colour_no_character_wears(off):
     tip = cam.project(behind[0], W, H)
     ys, xs = np.nonzero(lime)
     assert len(xs) > 20 and np.hypot(xs - tip[0], ys - tip[1]).min() < 6  # over the body
+
+
+def test_the_follow_camera_never_moves_before_the_character_does():
+    from render.trajectory import Trajectory, aim_camera
+
+    t = np.arange(0.0, 3.0, 0.01)
+    n = len(t)
+    r = np.zeros((n, 1, 3))
+    r[:, 0, 1] = 0.75
+    r[t >= 1.0, 0, 0] = 2.0 * (t[t >= 1.0] - 1.0)  # still, then walks off along x at 2 m/s
+    z3 = np.zeros((n, 1, 3))
+    traj = Trajectory(t, np.array([0]), r, np.tile([1.0, 0, 0, 0], (n, 1, 1)), z3, z3, z3, z3,
+                      np.full((n, 1), "upright", object), np.full((n, 1), "", object))
+    times = np.arange(0.0, 2.9, 1 / 30)
+    target = aim_camera(Camera(), traj, times)
+    assert np.all(target[times < 1.0, 0] == 0.0)  # no look-ahead
+    later = times > 1.2
+    assert np.all(np.diff(target[later, 0]) > 0)  # then it follows, behind the character
+    assert np.all(target[later, 0] < r[np.searchsorted(t, times[later]), 0, 0])
