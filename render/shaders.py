@@ -101,11 +101,20 @@ float grid(vec2 p, vec2 w, float width_px) {
     return line * (1.0 - smoothstep(0.08, 0.35, max(w.x, w.y)));
 }
 // the floor at xz, darkened by shade (1 = unshadowed), faded into the fog colour
+// The 1 m checker box-filtered over the pixel's footprint ``w`` (analytic antialiasing, after
+// Inigo Quilez's "filterable procedurals"): the integral of the square wave over the footprint,
+// so far cells fade to their mean instead of aliasing into moire near the horizon.
+float checker_filtered(vec2 p, vec2 w) {
+    w = max(w, vec2(1e-4));
+    vec2 i = 2.0 * (abs(fract((p - 0.5 * w) * 0.5) - 0.5)
+                    - abs(fract((p + 0.5 * w) * 0.5) - 0.5)) / w;
+    return 0.5 - 0.5 * i.x * i.y;
+}
+
 vec4 floor_color(vec2 xz, float shade, vec4 fog) {
     if (fog.a < 0.01) return vec4(fog.rgb, 1.0);  // lost in the haze: skip the pattern
     vec2 w1 = fwidth(xz);
-    vec2 cell = floor(xz);
-    float checker = mod(cell.x + cell.y, 2.0);
+    float checker = checker_filtered(xz, w1 * 1.5);
     vec3 albedo = mix(vec3(0.72, 0.71, 0.68), vec3(0.67, 0.66, 0.63), checker);
     float wmax = max(w1.x, w1.y);
     if (wmax < 0.35) albedo = mix(albedo, vec3(0.45, 0.45, 0.45), grid(xz, w1, 1.4) * 0.75);

@@ -254,3 +254,19 @@ def test_the_follow_camera_never_moves_before_the_character_does():
     later = times > 1.2
     assert np.all(np.diff(target[later, 0]) > 0)  # then it follows, behind the character
     assert np.all(target[later, 0] < r[np.searchsorted(t, times[later]), 0, 0])
+
+
+def test_the_floor_checker_does_not_alias_near_the_horizon():
+    from render.offscreen import Offscreen
+    from render.snapshot import Snapshot
+
+    snap = Snapshot(t=0.0, r=np.array([[0.0, 0.75, 0.0]]), quat=np.array([[1.0, 0, 0, 0]]))
+    cam = Camera(target=np.array([0.0, 0.8, 0.0]), distance=4.0, azimuth=math.radians(30),
+                 elevation=math.radians(6), follow=False)
+    with Offscreen((640, 360), samples=0) as o:  # no MSAA: the shader's filter alone
+        gray = o.render(SceneBuilder().build(snap, hud=[]), cam)[..., :3].mean(axis=2)
+    # the band just below the horizon, left of the character: cells far smaller than a
+    # pixel, which unfiltered turn to noise (mean step 1.4 grey levels here) and filtered
+    # fade to their mean
+    band = gray[130:150, :250]
+    assert np.abs(np.diff(band, axis=1)).mean() < 0.3
