@@ -356,6 +356,58 @@ def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = 
     return out
 
 
+def reaction_times(traj: Trajectory, count: int = 8) -> np.ndarray:
+    """Panel times for a reaction sheet: just before the first push, during it, its first
+    moments, then evenly to a half second after the last change of controller state (the
+    recovery), never past the end."""
+    t = traj.t
+    acting = np.linalg.norm(traj.force, axis=-1).max(axis=1) > 0
+    t0 = float(t[np.argmax(acting)]) if acting.any() else float(t[0])
+    changed = np.flatnonzero((traj.state[1:] != traj.state[:-1]).any(axis=1)) + 1
+    t_end = min(float(t[changed[-1]]) + 0.5 if len(changed) else t0 + 2.0, float(t[-1]))
+    early = [t0 - 0.1, t0 + 0.05, t0 + 0.3, t0 + 0.7]
+    late = np.linspace(t0 + 1.2, max(t_end, t0 + 1.3), max(count - len(early), 1))
+    return np.clip(np.concatenate([early, late]), t[0], t[-1])
+
+
+def reaction_sheet(traj: Trajectory, out: str | Path, labels: Sequence[str],
+                   times: np.ndarray | None = None, tile: tuple[int, int] = (200, 280),
+                   pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
+                   azimuth_deg: float = 55.0) -> Path:
+    """One PNG, one row per character labelled ``labels[i]``, a panel per time (default
+    :func:`reaction_times`), each cropped to that character (a camera on it, the others left
+    out) with the time and its controller state under it."""
+    from PIL import Image, ImageDraw
+
+    from render.offscreen import Offscreen
+
+    times = reaction_times(traj) if times is None else np.asarray(times, float)
+    n = len(traj.ids)
+    label_h, caption_h = 22, 16
+    sheet = Image.new("RGB", (len(times) * tile[0], n * (tile[1] + label_h + caption_h)),
+                      (20, 22, 26))
+    draw = ImageDraw.Draw(sheet)
+    builder = SceneBuilder(pose_fn=pose_fn)
+    cam = Camera(azimuth=math.radians(azimuth_deg), elevation=math.radians(12.0),
+                 distance=3.2, follow=False, auto_distance=False)
+    with Offscreen(tile, samples=4) as off:
+        for k, snap in enumerate(posed(traj, times, pose_fn)):
+            for c in range(n):
+                one = snap.take(slice(c, c + 1))
+                one.status = []
+                cam.target = np.array([one.r[0, 0], 0.8, one.r[0, 2]])
+                image = off.render(builder.build(one, hud=[]), cam)
+                y = c * (tile[1] + label_h + caption_h)
+                sheet.paste(Image.fromarray(image), (k * tile[0], y + label_h))
+                draw.text((k * tile[0] + 4, y + label_h + tile[1] + 2),
+                          f"{snap.t:.2f} s  {one.state[0]}", fill=(200, 200, 200))
+                if k == 0:
+                    draw.text((4, y + 5), labels[c], fill=(235, 235, 235))
+    out = Path(out)
+    sheet.save(out)
+    return out
+
+
 def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
                     ids: Sequence[int] | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[Clip]:

@@ -22,7 +22,8 @@ class RunSummary:
     falls: np.ndarray  # (N,) how many times each entered `falling`
     peak_tilt: np.ndarray  # (N,) largest tilt from the vertical (rad)
     final: CharacterState | None = None
-    states_seen: list[set[str]] = field(default_factory=list)
+    # each character's controller states in the order entered (a state again when re-entered)
+    states_seen: list[list[str]] = field(default_factory=list)
 
     def lines(self) -> list[str]:
         s = self.final
@@ -50,7 +51,7 @@ def run(
     start = world.state()
     summary = RunSummary(start=start.r.copy(), falls=np.zeros(world.n, dtype=np.int64),
                          peak_tilt=np.zeros(world.n))
-    seen = [{STATE_NAMES[k]} for k in start.state]
+    seen = [[STATE_NAMES[k]] for k in start.state]
     if on_sample:
         on_sample(world, start)
     prev = start.state.copy()
@@ -62,7 +63,7 @@ def run(
         summary.falls += entered
         if (ctrl_state != prev).any():
             for i in np.flatnonzero(ctrl_state != prev):
-                seen[i].add(STATE_NAMES[ctrl_state[i]])
+                seen[i].append(STATE_NAMES[ctrl_state[i]])
             prev = ctrl_state.copy()
         if k % sample_every == 0 or k == steps:
             s = world.state()

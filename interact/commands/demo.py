@@ -114,7 +114,7 @@ def _headless(args: argparse.Namespace) -> int:
     for (label, spec), line, seen in zip(DEMO_IMPACTS, summary.lines(), summary.states_seen,
                                          strict=True):
         print(f"  {label} ({spec})")
-        print(f"    {line}; went through: {', '.join(sorted(seen))}")
+        print(f"    {line}; went through: {' -> '.join(seen)}")
     if not args.no_video:
         _render(args, states, forces, points, poser)
     return 0
@@ -129,7 +129,7 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     from common.progress import Progress
     from render.camera import Camera
     from render.offscreen import parse_size
-    from render.trajectory import Trajectory, contact_sheet, render_trajectory
+    from render.trajectory import Trajectory, reaction_sheet, render_trajectory
 
     out = Path(args.out)
     try:
@@ -149,5 +149,6 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     frames = render_trajectory(traj, video, size=parse_size(args.size), fps=args.fps,
                                camera=camera, pose_fn=poser, progress=progress)
     bar.close()
-    sheet = contact_sheet(traj, out / "demo.png", camera=camera, pose_fn=poser)
+    labels = [f"#{i} {label}: {spec}" for i, (label, spec) in enumerate(DEMO_IMPACTS)]
+    sheet = reaction_sheet(traj, out / "demo.png", labels, pose_fn=poser)
     print(f"wrote {video} ({frames} frames) and {sheet}")

@@ -270,3 +270,23 @@ def test_the_floor_checker_does_not_alias_near_the_horizon():
     # fade to their mean
     band = gray[130:150, :250]
     assert np.abs(np.diff(band, axis=1)).mean() < 0.3
+
+
+def test_the_reaction_sheet_starts_before_the_push_and_rows_are_characters(push_csv, tmp_path):
+    from PIL import Image
+
+    from render.trajectory import reaction_sheet, reaction_times
+
+    traj = load_trajectory(push_csv)
+    onset = traj.t[np.argmax(np.linalg.norm(traj.force[:, 0], axis=1) > 0)]
+    times = reaction_times(traj)
+    assert times[0] < onset < times[1]  # just before, then during the push
+    assert np.all(np.diff(times) > 0) and times[-1] <= traj.t[-1]
+    out = reaction_sheet(traj, tmp_path / "sheet.png", ["#0 strong push"], times=times[:3],
+                         tile=(120, 160))
+    image = np.asarray(Image.open(out).convert("RGB")).astype(int)
+    assert image.shape[1] == 3 * 120  # a panel per time, a row per character
+    # cropped to the character: its silhouette fills a good part of each panel
+    panel = image[22:22 + 160, :120]
+    edges = np.abs(np.diff(panel, axis=1)).sum(axis=2) > 60
+    assert edges.sum() > 100
