@@ -10,6 +10,8 @@ import pytest
 
 from sim.config import SimConfig, load_sim_config
 from sim.impacts import Impact
+from sim.interpolation import PoseSpace
+from sim.keyframes import load_keyframe_set
 from sim.state import STATE_NAMES
 from sim.world import World
 
@@ -87,3 +89,14 @@ def paper_runs() -> dict[str, Track]:
     for h in HEIGHTS:
         conditions[f"height_{h}"] = push(cfg.impacts.weak, h=h)
     return run_conditions(conditions, seconds=12.5)
+
+
+@pytest.fixture(scope="module")
+def kset():
+    """The shipped keyframe set (configs/keyframes/paper.toml)."""
+    return load_keyframe_set()
+
+
+@pytest.fixture(scope="module")
+def space(kset):
+    return PoseSpace(kset)

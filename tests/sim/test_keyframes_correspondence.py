@@ -12,20 +12,9 @@ from common import rotations as rot
 from sim.config import load_sim_config
 from sim.correspondence import Animator, Correspondence, behavior_indices
 from sim.impacts import Impact
-from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, heading_frame
 from sim.world import World
-
-
-@pytest.fixture(scope="module")
-def kset():
-    return load_keyframe_set()
-
-
-@pytest.fixture(scope="module")
-def space(kset):
-    return PoseSpace(kset)
 
 
 def test_heading_frame_follows_sim_api():

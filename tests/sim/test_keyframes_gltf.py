@@ -15,11 +15,6 @@ from sim.keyframes import load_keyframe_set
 from sim.skeleton import forward_kinematics
 
 
-@pytest.fixture(scope="module")
-def kset():
-    return load_keyframe_set()
-
-
 def _world_offsets(skel, local):
     """Rotation away from rest of every joint's frame, (K, J, 4), from local rotations."""
     g = np.empty_like(local)

@@ -13,16 +13,6 @@ from sim.keyframes import load_keyframe_set
 from .test_keyframes_set import HEADER, WALK, write_set
 
 
-@pytest.fixture(scope="module")
-def kset():
-    return load_keyframe_set()
-
-
-@pytest.fixture(scope="module")
-def space(kset):
-    return PoseSpace(kset)
-
-
 def point(kset, **coords):
     q = kset.hub.copy()
     for name, value in coords.items():
