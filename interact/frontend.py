@@ -6,7 +6,9 @@ turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the
 haptic handles, the HUD) and draws it; window keys become session commands (space:
 pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, P: replay
 the last push (interact.last_push), Esc: stop); mouse drags reach the session's
-``mouse://`` device through a multiprocessing queue (devices/drivers/mouse.py feeds).
+``mouse://`` device through a multiprocessing queue (devices/drivers/mouse.py feeds). The
+window reloads the keyframe set and the session config when they are saved
+(render.live_keyframes, interact.live_config).
 
 The impacts key is the paper's experiment (§6.2, Figure 9) on the live character: a
 ``mock://random-impacts`` device in the session from the start, armed by the ``impacts``
@@ -127,6 +129,7 @@ class LiveView:
                  title: str = "interact run", hint: list[str] | None = None,
                  visible: bool = True, keyframes: str | None = None) -> None:
         from devices.drivers.mouse import PokeFeed
+        from interact.live_config import LiveConfig
         from render.live_keyframes import LiveKeyframes
         from render.mouse import Poker
         from render.snapshot import SceneBuilder
@@ -141,6 +144,7 @@ class LiveView:
         self.local = PokeFeed()  # pokes nobody routes (no mouse device) are drained, dropped
         poker = Poker((PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local).send)
         self.keyframes = LiveKeyframes(keyframes)  # edited, saved and reloaded while it runs
+        self.config = LiveConfig(proc.opts.sim)  # the session config, likewise
         self.win = Window(size, title=title, builder=SceneBuilder(skeleton=self._skeleton()),
                           poker=poker, visible=visible)
         self.last: LoopSnapshot | None = None
@@ -152,6 +156,9 @@ class LiveView:
     def frame(self) -> None:
         snap = self.proc.snapshot()
         self.keyframes.poll()
+        cmd = self.config.poll()
+        if cmd is not None:
+            self.proc.send(cmd)
         skel = self._skeleton()
         if skel is not None and skel is not self.win.builder.skeleton:
             from render.snapshot import SceneBuilder
@@ -163,7 +170,8 @@ class LiveView:
             az = self.win.camera.azimuth
             self.keyframes.follow(snap.pushes, snap.replays, snap.replaying)
             note, until = self._note
-            hint = self.hint + ([note] if note and time.monotonic() < until else [])
+            hint = self.hint + ([note] if note and time.monotonic() < until else []) + \
+                self.config.hud()
             self.drawn = self.keyframes.pose(render_snapshot(snap, self.labels, hint),
                                              np.array([np.cos(az), 0.0, -np.sin(az)]))
             self.win.draw(self.drawn)

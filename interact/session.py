@@ -45,6 +45,7 @@ from devices.samples import Sample
 from interact import __version__, channels
 from interact.haptics import HapticLink
 from interact.last_push import LastPush
+from interact.live_config import command_text, read_config_text
 from interact.loop import LoopStats, Pacer, Realtime
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Router
@@ -566,11 +567,15 @@ class Session:
             self._command(str(cmd), t_loop_ns)
 
     def _command(self, cmd: str, t_loop_ns: int) -> None:
-        """stop, pause, resume, reset, replay (the last push: interact.last_push) (recorded,
-        so that a replay does the same), and ``speed X`` (pacing only: X times real time,
-        e.g. 0.25 for slow motion)."""
+        """stop, pause, resume, reset, replay (the last push: interact.last_push), config
+        (new settings: interact.live_config) (recorded, so that a replay does the same), and
+        ``speed X`` (pacing only: X times real time, e.g. 0.25 for slow motion)."""
         if cmd == "stop":
             self.stop("stop command")
+            return
+        text = command_text(cmd)
+        if text is not None:
+            self._reconfigure(cmd, text)
             return
         if cmd.startswith("speed "):
             try:
@@ -596,6 +601,21 @@ class Session:
             self.last_push.replay(self.world)
         else:
             self._reset()
+
+    def _reconfigure(self, cmd: str, text: str) -> None:
+        """The world takes over the live tables of the config ``text`` (the others wait for
+        a restart); a reset builds the world so, and impact mocks draw from its presets."""
+        try:
+            cfg = read_config_text(text, "the config command")
+        except UserError as exc:
+            self._event("error", None, f"config not applied: {exc}")
+            return
+        self._event("command", None, cmd)
+        self.world.reconfigure(cfg)
+        self.cfg = self.world.cfg
+        for s in self.slots:
+            if isinstance(s.dev, ImpactMock):
+                s.dev.presets = self.cfg.impacts
 
     def _pause(self, t_loop_ns: int) -> None:
         """The world stops stepping; a frozen world pushes no hand."""

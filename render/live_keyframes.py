@@ -2,11 +2,12 @@
 
 :class:`LiveKeyframes` is the window's pose source. It watches the set's file (and the
 skeleton it names); when either is saved it reloads and validates the set within
-``POLL_S``: a good set replaces the pose at once (the walked distance and the behaviour
-fades carry over, so nothing jumps but the poses) and the HUD says "keyframes reloaded"; a
-broken one leaves the last good set in place and the HUD shows the one-line error until the
-file is fixed. The set before the last reload is kept, and :meth:`toggle_ghost` draws its
-pose beside each character ("ghost"), doing the same motion, to compare before and after.
+``common.watch.POLL_S``: a good set replaces the pose at once (the walked distance and the
+behaviour fades carry over, so nothing jumps but the poses) and the HUD says "keyframes
+reloaded"; a broken one leaves the last good set in place and the HUD shows the one-line
+error until the file is fixed. The set before the last reload is kept, and
+:meth:`toggle_ghost` draws its pose beside each character ("ghost"), doing the same motion,
+to compare before and after.
 When the session replays its last push (interact.last_push), :meth:`follow` takes the poses
 back to where they were when that push began, so the replayed reaction is posed as the first
 one was, with the set of now.
@@ -22,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import UserError
+from common.watch import FileWatch
 from render.snapshot import KeyframePoser, Snapshot
 
-POLL_S = 0.25  # s between looks at the files
 SHOW_S = 4.0  # s the "reloaded" note stays on the HUD
 GHOST_GAP = 1.8  # m beside each character, across the view
 
@@ -46,25 +47,14 @@ class LiveKeyframes:
         self._pushes = self._replays = 0  # the session's counts, as last seen
         self._at_push: KeyframePoser | None = None  # the poses' state when the push began
         self._note_until = -math.inf
-        self._next_poll = clock() + POLL_S
         self._load()
-        self._stamp = self._stamps()
+        self._watch = FileWatch(self._files, clock=clock)
 
     def _files(self) -> list[Path]:
         files = [self.path]
         if self.poser is not None:
             files.append(Path(self.poser.skeleton.source))
         return files
-
-    def _stamps(self) -> tuple:
-        out = []
-        for f in self._files():
-            try:
-                st = f.stat()
-                out.append((str(f), st.st_mtime_ns, st.st_size))
-            except OSError:
-                out.append((str(f), None, None))
-        return tuple(out)
 
     def _load(self) -> bool:
         try:
@@ -81,19 +71,13 @@ class LiveKeyframes:
 
     def poll(self) -> None:
         """Reload if a watched file changed since the last look (at most every POLL_S)."""
-        now = self.clock()
-        if now < self._next_poll:
+        if not self._watch.changed():
             return
-        self._next_poll = now + POLL_S
-        stamp = self._stamps()
-        if stamp == self._stamp:
-            return
-        self._stamp = stamp
         had = self.poser is not None
         if self._load():
             self.reloads += 1
-            self._note_until = now + SHOW_S if had else -math.inf
-            self._stamp = self._stamps()  # the skeleton the set names now
+            self._note_until = self.clock() + SHOW_S if had else -math.inf
+            self._watch.rearm()  # the skeleton the set names now
 
     def follow(self, pushes: int, replays: int, replaying: bool) -> None:
         """Before posing a snapshot: keep the pose state of the moment the last push began

@@ -162,14 +162,8 @@ class World:
         """Go on with ``cfg``'s :data:`LIVE_TABLES` (the controller's gains anew, its state
         machine where it is); returns the other tables that differ from this world's, which
         it leaves as they are (they need a new world)."""
-        old = self.cfg
-        restart = [t for t in (*TABLES, "objects")
-                   if t not in LIVE_TABLES and getattr(cfg, t) != getattr(old, t)]
-        if cfg.controller.enabled != old.controller.enabled:
-            restart.append("controller.enabled")
-        self.cfg = replace(old, controller=replace(cfg.controller,
-                                                   enabled=old.controller.enabled),
-                           ai=cfg.ai, impacts=cfg.impacts)
+        restart = config_changes(self.cfg, cfg)[1]
+        self.cfg = live_part(self.cfg, cfg)
         for part in (self.controller, self.ai):
             if part is not None:
                 _go_on_with(part, self.cfg)
@@ -307,6 +301,28 @@ class World:
         """Positions (K, 3) and orientations (K, 4) of the extra objects."""
         ids = self.layout.object_body
         return self.data.xpos[ids].copy(), self.data.xquat[ids].copy()
+
+
+def config_changes(running: SimConfig, new: SimConfig) -> tuple[list[str], list[str]]:
+    """The tables of ``new`` that differ from those of ``running``: (those a running world
+    takes over, :data:`LIVE_TABLES`; those that need a new world, ``controller.enabled``
+    among them)."""
+    live, restart = [], []
+    for t in (*TABLES, "objects"):
+        was, now = getattr(running, t), getattr(new, t)
+        if t == "controller" and now.enabled != was.enabled:
+            restart.append("controller.enabled")
+            now = replace(now, enabled=was.enabled)
+        if now != was:
+            (live if t in LIVE_TABLES else restart).append(t)
+    return live, restart
+
+
+def live_part(running: SimConfig, new: SimConfig) -> SimConfig:
+    """``running`` with ``new``'s :data:`LIVE_TABLES` (what :meth:`World.reconfigure` runs)."""
+    return replace(running, controller=replace(new.controller,
+                                               enabled=running.controller.enabled),
+                   ai=new.ai, impacts=new.impacts)
 
 
 def _go_on_with(part: Any, cfg: SimConfig) -> None:

@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 
 from common.configfile import CONFIG_DIR
+from common.watch import POLL_S
 from interact.frontend import LiveView, with_window_devices
 from interact.process import SessionProcess
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
 from interact.session import Session
 from interact.session_config import DeviceEntry, SessionOptions
-from render.live_keyframes import POLL_S, LiveKeyframes
+from render.live_keyframes import LiveKeyframes
 from render.snapshot import KeyframePoser, Snapshot
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 

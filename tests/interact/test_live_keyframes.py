@@ -8,10 +8,11 @@ import glfw
 import numpy as np
 
 from common.configfile import CONFIG_DIR
+from common.watch import POLL_S
 from interact.frontend import LiveView
 from interact.process import SessionProcess
 from interact.session_config import SessionOptions
-from render.live_keyframes import POLL_S, SHOW_S, LiveKeyframes
+from render.live_keyframes import SHOW_S, LiveKeyframes
 from render.snapshot import Snapshot
 from sim.state import BEHAVIOR_NAMES
 
