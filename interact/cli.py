@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "interact.commands.replay",
     "interact.commands.export",
     "interact.commands.plot",
+    "interact.commands.experiment",
     "interact.commands.bench",
 )
 

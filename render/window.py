@@ -8,7 +8,9 @@ Mouse: drag a character to push it (a spring from the picked body point to the c
 as ``mouse://`` samples through a :class:`render.mouse.Poker`), drag elsewhere (or with the
 right button) to orbit, middle-drag to pan, scroll to zoom.
 Keys: Space pause, R reset, S slow motion, H HUD, F follow, C camera home, I the paper's
-impacts, G the ghost of the previous keyframe set, P replay the last push, Esc/Q quit.
+impacts, G the ghost of the previous keyframe set, P replay the last push, Esc/Q quit; a
+caller may give its own key map (``keys``: key -> event name), help line and extra HUD blocks
+(``overlay``), as the participant study does.
 """
 
 from __future__ import annotations
@@ -74,7 +76,8 @@ class Window:
 
     def __init__(self, size: tuple[int, int] = (1280, 720), title: str = "interact",
                  camera: Camera | None = None, builder: SceneBuilder | None = None,
-                 poker: Poker | None = None, samples: int = 0, visible: bool = True) -> None:
+                 poker: Poker | None = None, samples: int = 0, visible: bool = True,
+                 keys: dict[int, str] | None = None, help_text: str = HELP) -> None:
         if not glfw.init():
             raise UserError("cannot open a window: no display (set DISPLAY, run under "
                             "xvfb-run, or use --headless)")
@@ -100,6 +103,11 @@ class Window:
         self.paused = False
         self.slow = False
         self.show_hud = True
+        # what each key asks for (names beyond the view's own become events as they are),
+        # the help line at the bottom, and HUD blocks the caller adds
+        self.keys = _KEYS if keys is None else keys
+        self.help_text = help_text
+        self.overlay: list[tuple[str, str]] = []
         self._events: list[str] = []
         self._drag: str | None = None  # "poke", "orbit", "pan"
         self._cursor = (0.0, 0.0)
@@ -158,7 +166,8 @@ class Window:
             flags.append("PAUSED")
         if self.slow:
             flags.append(f"slow motion x{SLOW_FACTOR:g}")
-        hud = hud_blocks(snap, flags) + [("bottom-left", HELP)] if self.show_hud else []
+        hud = (hud_blocks(snap, flags) + [("bottom-left", self.help_text)] + self.overlay
+               if self.show_hud else [])
         self._scene = self.builder.build(snap, hud)
         self._snap = snap
         size = tuple(glfw.get_framebuffer_size(self.handle))
@@ -248,9 +257,9 @@ class Window:
         self.camera.zoom(0.9 ** dy)
 
     def _on_key(self, _win, key: int, _scancode: int, action: int, _mods: int) -> None:
-        if action != glfw.PRESS or key not in _KEYS:
+        if action != glfw.PRESS or key not in self.keys:
             return
-        what = _KEYS[key]
+        what = self.keys[key]
         if what == "pause":
             self.paused = not self.paused
         elif what == "slow":

@@ -105,6 +105,23 @@ class World:
         return float(self.model.opt.timestep)
 
     # -- inputs -------------------------------------------------------------------------
+    def place(self, ids, position: np.ndarray, heading: np.ndarray) -> None:
+        """Stand characters ``ids`` upright and at rest with their centres of mass at
+        ``position`` (K, 3), facing heading θy ``heading`` (K,) radians: scenes and
+        experiments that need characters off the start grid or turned, before they move."""
+        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+        position = np.asarray(position, dtype=float).reshape(-1, 3)
+        psi = -np.broadcast_to(np.asarray(heading, dtype=float), ids.shape)
+        if not (np.isfinite(position).all() and np.isfinite(psi).all()):
+            raise ValueError("placement is not finite")
+        qpos = self.data.qpos[: 7 * self.n].reshape(self.n, 7)
+        qpos[ids, :3] = position
+        qpos[ids, 3:] = np.column_stack([np.cos(psi / 2), np.zeros_like(psi), np.sin(psi / 2),
+                                         np.zeros_like(psi)])
+        self._qvel[ids] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._kin = self._read_kinematics()
+
     def schedule_impact(self, impact: Impact) -> None:
         """Apply ``impact`` when the simulated clock reaches ``impact.at``."""
         problem = impact_problem(impact, self.cfg.character, self.n)

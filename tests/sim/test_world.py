@@ -170,3 +170,26 @@ def test_a_force_mujoco_cannot_integrate_stops_the_world_instead_of_resetting_it
                        r"force 1e\+12 N\): MuJoCo: Nan, Inf or huge value in QACC at DOF 8"):
         world.run(0.2)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_placed_turned_character_reacts_like_the_grid_one_turned(isolated_config):
+    # Two characters take the same push in their own frame; one stands on the grid facing +z,
+    # the other is placed elsewhere and turned by 120 degrees. The floor is the same
+    # everywhere, so the second one's motion is the first one's, moved and turned.
+    world = World(isolated_config, 2)
+    heading = np.radians(120.0)  # theta_y: clockwise seen from above
+    world.place([1], np.array([[3.0, isolated_config.character.com_height, -2.0]]), [heading])
+    s0 = world.state()
+    assert np.allclose(s0.theta[1], [0.0, heading, 0.0]) and np.allclose(s0.r[1, [0, 2]],
+                                                                        [3.0, -2.0])
+    for i in (0, 1):
+        world.schedule_impact(Impact(0.2, 300.0, 0.1, 1.0, 30.0, 10.0, id=i))
+    for _ in range(1500):
+        world.step()
+    s = world.state()
+    d0, d1 = s.r[0] - s0.r[0], s.r[1] - s0.r[1]
+    c, sn = np.cos(-heading), np.sin(-heading)  # psi = -theta_y, counter-clockwise
+    turned = np.array([c * d0[0] + sn * d0[2], d0[1], -sn * d0[0] + c * d0[2]])
+    assert np.linalg.norm(d0[[0, 2]]) > 0.05
+    assert np.allclose(d1, turned, atol=2e-3)
+    assert abs((s.theta[1, 1] - heading) - s.theta[0, 1]) < 1e-2
