@@ -40,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     i.add_argument("--cluster", metavar="ADDRESS",
                    help="run the trials on a cluster instead: a Dask scheduler "
                         "(tcp://host:8786) or Ray (ray://host:10001, or 'ray' for the "
-                        "local one); needs pip install 'interact[cluster]' (or ray)")
+                        "local one); needs pip install 'interact[cluster]' (Dask) or "
+                        "'interact[ray]'")
     i.add_argument("--conditions", metavar="SPEC",
                    help="only the conditions matching e.g. h=1.0,force=strong")
     i.add_argument("--trees", type=int, default=300, metavar="N",

@@ -181,14 +181,16 @@ def _in_processes(workers: int, cfg, proto, batches) -> Iterator[list[TrialRecor
 
 def _on_cluster(address: str, cfg, proto, batches) -> Iterator[list[TrialRecord]]:
     """Dask distributed for tcp://, tls://, inproc:// or host:port addresses; Ray for
-    ray://host:port (a Ray client) or ``ray`` (the cluster this machine belongs to)."""
+    ray://host:port (a Ray client) or ``ray`` (the cluster RAY_ADDRESS names or this
+    machine runs, else a Ray instance started here)."""
     if address == "ray" or address.startswith("ray://"):
         try:
             import ray
         except ImportError:
             raise UserError(f"--cluster {address}: Ray is not installed "
-                            "(pip install ray)") from None
-        ray.init(address="auto" if address == "ray" else address, ignore_reinit_error=True)
+                            "(pip install 'interact[ray]')") from None
+        ray.init(address=None if address == "ray" else address, ignore_reinit_error=True,
+                 include_dashboard=False, log_to_driver=False)
         remote = ray.remote(run_batch)
         pending = [remote.remote(cfg, proto, b) for b in batches]
         while pending:
