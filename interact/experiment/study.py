@@ -229,7 +229,7 @@ def _next_trial_number(path: Path) -> int:
 def run_study(cfg: SimConfig, proto: Protocol, trials: int, participant: str, seed: int,
               out: Path, size: tuple[int, int]) -> Path:
     """Simulate ``trials`` trials, run the study in a window, return the CSV's path."""
-    from render.window import Window
+    from render.window import Window, can_open
 
     if not participant or any(ch in participant for ch in '/\\:*?"<>|') or participant.strip() \
             != participant:
@@ -240,6 +240,9 @@ def run_study(cfg: SimConfig, proto: Protocol, trials: int, participant: str, se
         raise UserError(f"--out {out}: cannot create: {exc.strerror}") from None
     path = out / f"study-{participant}.csv"
     _next_trial_number(path)  # an unreadable file is refused before anyone sits down
+    if not can_open():
+        raise UserError("experiment study needs a window: no display here (set DISPLAY, "
+                        "or run under xvfb-run)")
     print(f"simulating {trials} trials (seed {seed}) ...", flush=True)
     records = run_batch(cfg, proto, study_trials(cfg, proto, trials, seed))
     with Window(size, title=f"interact study: {participant}", keys=KEYS, help_text=HELP,

@@ -119,3 +119,13 @@ def test_a_broken_study_csv_names_the_file_and_line(tmp_path, capsys):
     p.write_text(",".join(STUDY_COLUMNS) + "\nx,1,5,29,0,0,1,strong,0,0,1,medium,0,2.0\n")
     assert main(["experiment", "report", str(p)]) == 2
     assert f"{p}: line 2: force 'medium' is not weak or strong" in capsys.readouterr().err
+
+
+def test_the_study_refuses_a_bad_participant_and_a_missing_display(tmp_path, capsys,
+                                                                   monkeypatch):
+    assert main(["experiment", "study", "--participant", "a/b", "--out", str(tmp_path)]) == 2
+    assert "--participant 'a/b': use letters" in capsys.readouterr().err
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["experiment", "study", "--out", str(tmp_path)]) == 2
+    assert "experiment study needs a window" in capsys.readouterr().err
