@@ -157,6 +157,8 @@ class Session:
         self._stop = threading.Event()
         self.stats = LoopStats(round(self.dt * 1e9 / (opts.speed or 1.0)))
         self.recorder: Recorder | None = None
+        self.foxglove: Any = None  # interact.foxglove.FoxgloveServer with --foxglove
+        self._fox: Any = None
         self.t0_ns = 0
         self.applied: Applied | None = None
         self._pacer: Pacer | None = None
@@ -294,6 +296,10 @@ class Session:
                 self.recorder = Recorder.open(opts.record, self.metadata(),
                                               [s.name for s in self.slots], time.time_ns(),
                                               flush_ms=opts.rec.flush_ms)
+            if opts.foxglove:
+                from interact.foxglove import FoxgloveServer
+
+                self.foxglove = FoxgloveServer(opts.foxglove)
             result = self._loop(paced)
             if out is not None and result.error is None:
                 out, done = None, out
@@ -305,6 +311,8 @@ class Session:
         finally:
             if out is not None:
                 out.discard()
+            if self.foxglove is not None:
+                self.foxglove.close()
             self._close_devices()
             self._leave_realtime()
             self._restore_signals(old_handlers)
@@ -337,6 +345,7 @@ class Session:
                       max_catchup=opts.loop.max_catchup) if paced else None
         self._pacer = pacer
         state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
+        self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
         wall0 = time.perf_counter_ns()
         if live:
             self.t0_ns = wall0
@@ -471,8 +480,25 @@ class Session:
                 rec.write(APPLIED, t_loop_ns, channels.applied.message(applied, tick, t_loop))
         if self.steps % state_every == 0 and rec is not None:
             rec.write(STATE, t_loop_ns, channels.state.message(world.state(), tick, t_loop))
+        if self.steps % self._scene_every == 0 and rec is not None:
+            for topic, msg in self._foxglove_messages(t_loop, rec.t0_unix_ns + t_loop_ns):
+                rec.write(topic, t_loop_ns, msg)
+        if self.foxglove is not None and self.foxglove.due(t_loop):
+            live = self._foxglove_messages(t_loop, time.time_ns())
+            live.append((STATE, channels.state.message(world.state(), tick, t_loop)))
+            self.foxglove.publish(live)
         if self.steps % self.trajectory_every == 0:
             self._sample_state()
+
+    def _foxglove_messages(self, t_loop: float, stamp_ns: int) -> list[tuple[str, dict]]:
+        """Foxglove's view of the world now (interact.foxglove), for the file or the server;
+        at ``scene_rate_hz`` / ``LIVE_RATE_HZ``, never per tick."""
+        from interact.foxglove import FoxgloveScene
+
+        if self._fox is None or self._fox.world is not self.world:
+            radius = self.couplings[0].proxy_radius if self.couplings else 0.03
+            self._fox = FoxgloveScene(self.world, self.haptics, radius)
+        return self._fox.messages(t_loop, stamp_ns)
 
     def _feedback(self, forces: np.ndarray, active: np.ndarray, tick: int, t_loop: float,
                   t_loop_ns: int) -> None:

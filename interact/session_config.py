@@ -38,6 +38,9 @@ class LoopSettings:
 class RecordSettings:
     state_rate_hz: float = setting(100.0, min=0.1, max=100_000.0, unit="Hz",
                                    doc="/characters/state messages per simulated second")
+    scene_rate_hz: float = setting(30.0, min=0.1, max=1000.0, unit="Hz",
+                                   doc="Foxglove's /foxglove/transforms, /foxglove/scene and "
+                                       "/characters/plot messages per simulated second")
     flush_ms: float = setting(50.0, min=1.0, max=10_000.0, unit="ms",
                               doc="chunk length: what SIGKILL can lose at most")
     max_samples_per_tick: int = setting(50, min=1, doc="per device; beyond it samples are "
@@ -75,6 +78,7 @@ class SessionOptions:
     coupling: CouplingConfig | None = None  # handles' default; None: session_coupling(sim)
     trajectory_out: str | None = None  # the trajectory CSV of sim/trajectory.py
     trajectory_rate_hz: float = 100.0
+    foxglove: str | None = None  # HOST:PORT: serve the session to Foxglove (interact.foxglove)
     source: str = "live"
     argv: list[str] = field(default_factory=list)
 

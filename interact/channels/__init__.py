@@ -11,6 +11,9 @@ tests use:
 ``/characters/state``      ``state``       R, orientation, controller state, behaviour
 ``/session/events``        ``events``      started, connections, overruns, commands, stopped
 ``/session/loop``          ``loop``        once a second: loop timing and device counters
+``/foxglove/transforms``   ``transforms``  foxglove.FrameTransforms: the characters' frames
+``/foxglove/scene``        ``scene``       foxglove.SceneUpdate: floor, bodies, forces, proxies
+``/characters/plot``       ``plot``        flat numbers per character, for plots
 =========================  ==============  ===================================================
 
 Bytes are chosen in :mod:`interact.channels.base` (``Channel.encoding``, ``ENCODINGS``), and
@@ -19,11 +22,22 @@ nowhere else.
 
 from __future__ import annotations
 
-from interact.channels import applied, events, feedback, loop, samples, state
+from interact.channels import (
+    applied,
+    events,
+    feedback,
+    loop,
+    plot,
+    samples,
+    scene,
+    state,
+    transforms,
+)
 from interact.channels.base import SCHEMA_ENCODING, Channel, decode
 
 CHANNELS: tuple[Channel, ...] = (samples.CHANNEL, applied.CHANNEL, feedback.CHANNEL,
-                                 state.CHANNEL, events.CHANNEL, loop.CHANNEL)
+                                 state.CHANNEL, events.CHANNEL, loop.CHANNEL,
+                                 transforms.CHANNEL, scene.CHANNEL, plot.CHANNEL)
 
 
 def channel_of(topic: str) -> Channel:
@@ -35,4 +49,4 @@ def channel_of(topic: str) -> Channel:
 
 
 __all__ = ["CHANNELS", "SCHEMA_ENCODING", "Channel", "applied", "channel_of", "decode",
-           "events", "feedback", "loop", "samples", "state"]
+           "events", "feedback", "loop", "plot", "samples", "scene", "state", "transforms"]

@@ -8,7 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from interact.commands import add_damaged_option, check_number
-from interact.commands.run import add_session_arguments, finish, status_printer
+from interact.commands.run import (
+    add_session_arguments,
+    finish,
+    foxglove_address,
+    status_printer,
+)
 
 MAX_SPEED = 1000.0  # x real time: beyond it a 1 ms step is paced below a microsecond
 
@@ -129,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         speed=None if args.as_fast_as_possible else args.speed,
         duration=duration if ticks is None else None, max_ticks=ticks, record=args.record,
         commands_at=plan.commands_at, trajectory_out=args.out, source=plan.source,
-        argv=sys.argv[1:])
+        foxglove=foxglove_address(args), argv=sys.argv[1:])
     if not args.headless and display_available() and not args.as_fast_as_possible:
         return finish(run_windowed(opts, live=False, keyframes=args.keyframes), args.quiet)
     check = StateCheck(plan.recording) if plan.recording is not None else None

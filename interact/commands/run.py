@@ -34,6 +34,22 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--headless", action="store_true", help="no window, even with a display")
     p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     p.add_argument("--quiet", action="store_true", help="no status line every second")
+    p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
+                   help="serve the session to Foxglove over its WebSocket protocol (~60 Hz; "
+                        "default 127.0.0.1:8765; needs interact[foxglove])")
+
+
+def foxglove_address(args: argparse.Namespace) -> str | None:
+    """``--foxglove``'s address, checked now (a wrong one fails before anything starts),
+    and said where to point Foxglove."""
+    if args.foxglove is None:
+        return None
+    from interact.foxglove import parse_address
+
+    host, port = parse_address(args.foxglove)
+    print(f"Foxglove: open ws://{host}:{port} (Open connection -> Foxglove WebSocket)",
+          file=sys.stderr, flush=True)
+    return f"{host}:{port}"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -124,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         devices=device_entries(args.device, tables, args.characters, coupling),
         clock="sim" if args.sim_clock else "wall", speed=None if args.sim_clock else 1.0,
         duration=args.duration, record=args.record, loop=loop, rec=rec,
+        foxglove=foxglove_address(args),
         source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:])
     if args.video:
         return finish(run_video(opts, args.video, args.keyframes), args.quiet)

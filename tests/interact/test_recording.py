@@ -19,7 +19,8 @@ from interact.replay import plan_from_mcap
 from tests.interact.channel_checks import schemas_in_file, validate_recording
 
 TOPICS = {"/devices/0/samples", "/forces/applied", "/forces/feedback", "/characters/state",
-          "/session/events", "/session/loop"}
+          "/session/events", "/session/loop", "/foxglove/transforms", "/foxglove/scene",
+          "/characters/plot"}
 
 
 def _live(repo, rec, *extra: str) -> subprocess.Popen:
@@ -116,10 +117,11 @@ def test_export_and_plot(tmp_path, cli):
     r = cli("export", rec, "--csv", out)
     assert r.returncode == 0, r.stderr
     files = {p.name for p in out.iterdir()}
+    foxglove = {"foxglove_transforms.csv", "foxglove_scene.csv", "characters_plot.csv"}
     assert {"devices_0_samples.csv", "forces_applied.csv", "characters_state.csv",
-            "session_events.csv"} <= files <= {"devices_0_samples.csv", "forces_applied.csv",
-                                               "characters_state.csv", "session_events.csv",
-                                               "session_loop.csv"}  # once per wall second
+            "session_events.csv"} | foxglove <= files <= {
+        "devices_0_samples.csv", "forces_applied.csv", "characters_state.csv",
+        "session_events.csv", "session_loop.csv"} | foxglove  # loop: once per wall second
     with (out / "characters_state.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 300  # one row per character per state sample
