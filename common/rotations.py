@@ -23,8 +23,8 @@ def conj(q: np.ndarray) -> np.ndarray:
 
 def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a b`` (apply ``b`` first, then ``a``), broadcasting."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
         (
             aw * bw - ax * bx - ay * by - az * bz,
@@ -53,30 +53,37 @@ def to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def from_matrix(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w >= 0) of one rotation matrix (3, 3), by Shepperd's method."""
+    """Unit quaternions (..., 4), w >= 0, of rotation matrices (..., 3, 3), by Shepperd's
+    method: each from the largest of its trace and diagonal, so it stays exact everywhere."""
     m = np.asarray(m, dtype=float)
-    t = np.trace(m)
-    if t > 0:
-        s = 2.0 * np.sqrt(t + 1.0)
-        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                      (m[1, 0] - m[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q = np.zeros(4)
-        q[0] = (m[k, j] - m[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (m[j, i] + m[i, j]) / s
-        q[1 + k] = (m[k, i] + m[i, k]) / s
-    return q if q[0] >= 0 else -q
+    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    diag = np.stack((m00 + m11 + m22, m00, m11, m22), axis=-1)
+    k = np.argmax(diag, axis=-1)[..., None]
+    big = np.stack((1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22,
+                    1.0 - m00 - m11 + m22), axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(big, k, axis=-1)[..., 0], 1e-300))
+    a, b, c = m21 - m12, m02 - m20, m10 - m01  # 4 w x, 4 w y, 4 w z
+    d, e, f = m01 + m10, m02 + m20, m12 + m21  # 4 x y, 4 x z, 4 y z
+    cands = np.stack((
+        np.stack((0.25 * s, a / s, b / s, c / s), axis=-1),
+        np.stack((a / s, 0.25 * s, d / s, e / s), axis=-1),
+        np.stack((b / s, d / s, 0.25 * s, f / s), axis=-1),
+        np.stack((c / s, e / s, f / s, 0.25 * s), axis=-1),
+    ), axis=-2)
+    q = np.take_along_axis(cands, k[..., None], axis=-2)[..., 0, :]
+    return np.where(q[..., :1] < 0.0, -q, q)
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors (..., 3) by unit quaternions (..., 4)."""
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + q[..., :1] * t + np.cross(u, t)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    # t = 2 u x v, then v + w t + u x t (u the vector part), written out: np.cross is slow
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.stack((vx + w * tx + y * tz - z * ty, vy + w * ty + z * tx - x * tz,
+                     vz + w * tz + x * ty - y * tx), axis=-1)
 
 
 def exp(v: np.ndarray) -> np.ndarray:
@@ -143,3 +150,20 @@ def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Spherical linear interpolation on the shorter arc; ``t`` broadcasts against (..., 1)."""
     return mul(a, exp(t * log(mul(conj(a), b))))
 
+
+
+def between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The shortest rotation taking direction ``u`` to direction ``v`` (..., 3) -> (..., 4);
+    opposite directions turn half a circle about an axis perpendicular to ``u``."""
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    w = 1.0 + np.sum(u * v, axis=-1, keepdims=True)
+    axis = np.cross(u, v)
+    flip = w[..., 0] < 1e-9
+    if np.any(flip):
+        other = np.where(np.abs(u[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+        perp = np.cross(u, other)
+        axis = np.where(flip[..., None], perp / np.linalg.norm(perp, axis=-1, keepdims=True),
+                        axis)
+        w = np.where(flip[..., None], 0.0, w)
+    return normalize(np.concatenate((w, axis), axis=-1))

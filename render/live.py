@@ -10,14 +10,13 @@ renderer it would double the cost of a frame, and the loop's process needs a cor
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from render.camera import Camera
 from render.offscreen import Offscreen, VideoWriter
-from render.snapshot import SceneBuilder, Snapshot, hud_blocks
+from render.snapshot import PoseSource, SceneBuilder, Snapshot, hud_blocks
 
 
 class LiveVideo:
@@ -26,7 +25,7 @@ class LiveVideo:
 
     def __init__(self, path: str | Path, size: tuple[int, int] = (1280, 720),
                  fps: float = 60.0, camera: Camera | None = None,
-                 pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
+                 pose_fn: PoseSource | None = None,
                  samples: int = 0) -> None:
         self.fps = fps
         self.camera = camera or Camera()

@@ -19,6 +19,7 @@ from common import rotations as rot
 from common.errors import UserError
 from render import scene as S
 from render.character import CharacterModel
+from sim.display import DisplayedPose
 from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
 
 # Force arrows, drawn on top of everything in a colour no character wears (render.character:
@@ -44,9 +45,11 @@ class Snapshot:
     """The state of every character at one time, world frame, SI units.
 
     ``rdot``/``theta`` (N, 3) are the rest of the rigid-body state R (what a pose source maps
-    into the keyframe space). ``joint_quats`` (N, J, 4) are the local joint rotations of the
-    keyframe pose, if the sender computed them; else the builder's pose source is asked, and
-    without one the rest pose is drawn. ``force``/``point`` (N, 3) are the total external
+    into the keyframe space). ``pose`` is the displayed character (:class:`sim.display.
+    DisplayedPose`: every joint in the world, after the display layers), if a pose source
+    computed it; ``joint_quats`` (N, J, 4) local joint rotations in S_r, if the sender has
+    only those (a keyframe on its own); else the builder's pose source is asked, and without
+    one the rest pose is drawn. ``force``/``point`` (N, 3) are the total external
     force on each character and where it acts. ``objects`` are the extra rigid bodies:
     (K, 3) positions, (K, 4) quaternions (``World.object_poses()``) and their K shapes, each
     with ``shape`` ("box" or "sphere") and ``size`` (half extents, or the radius) as in
@@ -67,6 +70,7 @@ class Snapshot:
     rdot: np.ndarray | None = None
     theta: np.ndarray | None = None
     joint_quats: np.ndarray | None = None
+    pose: DisplayedPose | None = None
     state: list[str] | None = None
     behavior: list[str] | None = None
     force: np.ndarray | None = None
@@ -93,7 +97,9 @@ class Snapshot:
 
         return Snapshot(t=self.t, r=self.r[rows], quat=self.quat[rows], ids=cut(self.ids),
                         rdot=cut(self.rdot), theta=cut(self.theta),
-                        joint_quats=cut(self.joint_quats), state=cut(self.state),
+                        joint_quats=cut(self.joint_quats),
+                        pose=None if self.pose is None else self.pose.take(rows),
+                        state=cut(self.state),
                         behavior=cut(self.behavior), force=cut(self.force),
                         point=cut(self.point),
                         arrows=None if self.arrows is None else tuple(
@@ -129,41 +135,42 @@ def _rgba(color: tuple, alpha: np.ndarray | float, k: int) -> np.ndarray:
     return out
 
 
-class KeyframePoser:
-    """A pose source for :class:`SceneBuilder`: the keyframe set's pose of each snapshot
-    through the correspondence function and the behaviour cross-fades
-    (:class:`sim.correspondence.Animator`). Stateful (it integrates the distance walked), so
-    it must see snapshots in time order; a jump back in time or a new number of characters
-    starts it afresh."""
+PoseSource = Callable[["Snapshot"], DisplayedPose | None]
+"""What gives :class:`SceneBuilder` the displayed pose of a snapshot (:class:`KeyframePoser`)."""
 
-    def __init__(self, set_path: str | None = None) -> None:
+
+class KeyframePoser:
+    """A pose source for :class:`SceneBuilder`: the displayed character of each snapshot
+    (:class:`sim.display.Display`: the keyframe set's pose through the correspondence function,
+    the behaviour cross-fades and the display layers, grounded in the world). Stateful (it
+    integrates the distance walked, holds the foot locks), so it must see snapshots in time
+    order; a jump back in time or a new number of characters starts it afresh. ``layers=False``
+    draws the bare keyframe pose in S_r."""
+
+    def __init__(self, set_path: str | None = None, display_config: str | None = None,
+                 layers: bool = True) -> None:
+        from sim.display import load_display_config
         from sim.interpolation import PoseSpace
         from sim.keyframes import load_keyframe_set
 
         self.space = PoseSpace(load_keyframe_set(set_path))
-        self._animator = None
-        self._t = 0.0
+        cfg = load_display_config(display_config)
+        self.config = cfg if layers else cfg.off()
+        self.display = None
 
     @property
     def skeleton(self) -> Skeleton:
         return self.space.kset.skeleton
 
     def continue_from(self, other: KeyframePoser) -> None:
-        """Take over ``other``'s place in time: the distance walked and the behaviour fades
-        (a reloaded set goes on from where the old one was, rather than from the start)."""
-        from sim.correspondence import Animator
+        """Take over ``other``'s place in time: the distance walked, the behaviour fades and
+        the display layers' state (a reloaded set goes on from where the old one was, rather
+        than from the start)."""
+        from sim.display import Display
 
-        old = other._animator
-        self._t = other._t
-        if old is None:
-            return
-        anim = Animator(self.space, old.n)
-        corr, was = anim.correspondence, old.correspondence
-        corr.d_front, corr.d_side = was.d_front.copy(), was.d_side.copy()
-        corr._rate = None if was._rate is None else was._rate.copy()
-        if old.weights is not None and old.weights.shape[1] == len(self.space.kset.behaviors):
-            anim.weights = old.weights.copy()
-        self._animator = anim
+        if other.display is not None:
+            self.display = Display(self.space, other.display.n, self.config)
+            self.display.continue_from(other.display)
 
     def fork(self) -> KeyframePoser:
         """A copy in this one's place in time that goes on by itself: a moment to come back
@@ -172,18 +179,16 @@ class KeyframePoser:
         twin.continue_from(self)
         return twin
 
-    def __call__(self, snap: Snapshot) -> np.ndarray | None:
-        from sim.correspondence import Animator, behavior_indices
+    def __call__(self, snap: Snapshot) -> DisplayedPose | None:
+        from sim.display import BodyFrame, Display
 
         if snap.rdot is None or snap.theta is None or snap.behavior is None:
             return None
-        if self._animator is None or self._animator.n != snap.n or snap.t < self._t:
-            self._animator = Animator(self.space, snap.n)
-            self._t = snap.t
-        b = behavior_indices(self.space.kset, snap.behavior)
-        q = self._animator.update(snap.t - self._t, snap.rdot, snap.theta, b)
-        self._t = snap.t
-        return q
+        if self.display is None or self.display.n != snap.n:
+            self.display = Display(self.space, snap.n, self.config)
+        state = snap.state if snap.state is not None else ["upright"] * snap.n
+        return self.display.update(BodyFrame(snap.t, snap.r, snap.quat, snap.rdot, snap.theta,
+                                             state, snap.behavior, snap.force, snap.point))
 
 
 class SplitPoser:
@@ -205,17 +210,17 @@ class SplitPoser:
     def skeleton(self) -> Skeleton:
         return self.posers[0].skeleton
 
-    def __call__(self, snap: Snapshot) -> np.ndarray | None:
+    def __call__(self, snap: Snapshot) -> DisplayedPose | None:
         n = snap.n // len(self.posers)
         poses = [p(snap.take(slice(k * n, (k + 1) * n))) for k, p in enumerate(self.posers)]
-        return None if any(q is None for q in poses) else np.concatenate(poses)
+        return None if any(q is None for q in poses) else DisplayedPose.join(poses)
 
 
 class SceneBuilder:
     """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
 
     def __init__(self, skeleton: Skeleton | None = None,
-                 pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> None:
+                 pose_fn: PoseSource | None = None) -> None:
         if skeleton is None:
             skeleton = (pose_fn.skeleton if isinstance(pose_fn, KeyframePoser | SplitPoser)
                         else load_skeleton())
@@ -223,17 +228,24 @@ class SceneBuilder:
         self.model = CharacterModel(self.skeleton)
         self.pose_fn = pose_fn
 
-    def joints(self, snap: Snapshot) -> np.ndarray | None:
-        """Joint transforms in S_r (N, J, 4, 4) of the snapshot's pose; None = rest pose."""
-        q = snap.joint_quats
-        if q is None and self.pose_fn is not None:
-            q = self.pose_fn(snap)
-        return None if q is None else forward_kinematics(self.skeleton, q)
+    def placement(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(r, quat, joints) of the characters as drawn: the displayed pose's world joints
+        (the snapshot's, else the pose source's), or the sender's local rotations in S_r placed
+        by the rigid bodies; joints None draws the rest pose in S_r."""
+        if snap.joint_quats is not None:
+            return snap.r, snap.quat, forward_kinematics(self.skeleton, snap.joint_quats)
+        pose = snap.pose
+        if pose is None and self.pose_fn is not None:
+            pose = self.pose_fn(snap)
+        if pose is None:
+            return snap.r, snap.quat, None
+        ident = np.tile([1.0, 0.0, 0.0, 0.0], (snap.n, 1))
+        return np.zeros((snap.n, 3)), ident, pose.joints()
 
     def build(self, snap: Snapshot, hud: list[tuple[str, str]] | None = None) -> S.Scene:
         scene = S.Scene()
         if snap.n:
-            rows, owners, casts = self.model.instances(snap.r, snap.quat, self.joints(snap),
+            rows, owners, casts = self.model.instances(*self.placement(snap),
                                                        snap.char_ids())
             scene.add_capsules(rows, owners, casts)
         self._add_force_arrows(scene, snap)

@@ -20,7 +20,7 @@ import numpy as np
 
 from common.errors import UserError
 from render.camera import Camera
-from render.snapshot import SceneBuilder, Snapshot
+from render.snapshot import PoseSource, SceneBuilder, Snapshot
 from sim.clip import Clip
 from sim.state import CharacterState
 
@@ -232,9 +232,8 @@ def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarra
 
 
 def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Camera,
-                speed: float = 1.0, pose_fn: Callable[[Snapshot], np.ndarray | None] | None
-                = None, samples: int = 4, times: np.ndarray | None = None
-                ) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
+                speed: float = 1.0, pose_fn: PoseSource | None = None, samples: int = 4,
+                times: np.ndarray | None = None) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
     """Yield (time, snapshot, RGB image) for each frame, in time order, posed by
     :func:`posed`."""
     from render.offscreen import Offscreen
@@ -248,12 +247,13 @@ def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Cam
             yield snap.t, snap, off.render(builder.build(snap), camera)
 
 
-def posed(traj: Trajectory, times: np.ndarray,
-          pose_fn: Callable[[Snapshot], np.ndarray | None] | None) -> Iterator[Snapshot]:
-    """The snapshot at each of ``times`` (in order) with its pose (``joint_quats``; None
+def posed(traj: Trajectory, times: np.ndarray, pose_fn: PoseSource | None
+          ) -> Iterator[Snapshot]:
+    """The snapshot at each of ``times`` (in order) with its displayed pose (``pose``; None
     without a pose source: the rest pose). A stateful pose source
     (:class:`render.snapshot.KeyframePoser`) is also shown every sample between them, so it
-    integrates the motion at the file's rate however sparse the times are."""
+    integrates the motion at the file's rate however sparse the times are. The renderer, the
+    exporters and ``interact pose --positions`` all pose through here: they see the same."""
     last = -np.inf
     for t in np.asarray(times, float):
         if pose_fn is not None:
@@ -262,13 +262,13 @@ def posed(traj: Trajectory, times: np.ndarray,
         last = t
         snap = traj.snapshot(float(t))
         if pose_fn is not None:
-            snap.joint_quats = pose_fn(snap)
+            snap.pose = pose_fn(snap)
         yield snap
 
 
 def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] = (1280, 720),
                       fps: float = 60.0, camera: Camera | None = None, speed: float = 1.0,
-                      pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
+                      pose_fn: PoseSource | None = None,
                       samples: int = 4, progress: Callable[[int, int], None] | None = None
                       ) -> int:
     """Write the trajectory as a video (``out`` ending .mp4/.mkv/.mov/.avi) or as numbered
@@ -340,7 +340,7 @@ def key_times(traj: Trajectory, count: int = 6) -> np.ndarray:
 def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = None,
                   tile: tuple[int, int] = (480, 360), cols: int = 3,
                   camera: Camera | None = None,
-                  pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None) -> Path:
+                  pose_fn: PoseSource | None = None) -> Path:
     """One PNG with a grid of stills at ``times`` (default :func:`key_times`), each with its
     HUD (time, states, force)."""
     from PIL import Image
@@ -412,10 +412,10 @@ def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
                     ids: Sequence[int] | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[Clip]:
     """The characters as they are displayed, one :class:`sim.clip.Clip` each (``ids``:
-    which; default all), sampled at ``fps`` over the trajectory: the rigid body's frame and
-    the keyframe set's pose through the correspondence function, what the renderer draws.
-    The one place exports take their poses from. ``progress(done, total)`` after each frame
-    posed."""
+    which; default all), sampled at ``fps`` over the trajectory: S_r as displayed (the rigid
+    body's frame moved by the ground offset) and every joint after the display layers
+    (:class:`sim.display.Display`), what the renderer draws. The one place exports take their
+    poses from. ``progress(done, total)`` after each frame posed."""
     from render.snapshot import KeyframePoser
 
     poser = KeyframePoser(keyframes)
@@ -427,18 +427,12 @@ def displayed_clips(traj: Trajectory, fps: float, keyframes: str | None = None,
                             f"{', '.join(map(str, known))})")
     chars = list(range(len(known))) if ids is None else [known.index(i) for i in ids]
     times = traj.frame_times(fps)
-    snaps = []
+    poses = []
     for snap in posed(traj, times, poser):
-        snaps.append(snap)
+        poses.append(snap.pose)
         if progress is not None:
-            progress(len(snaps), len(times))
+            progress(len(poses), len(times))
     rest = np.broadcast_to(skel.offsets[0], (len(times), 3))
-    clips = []
-    for c in chars:
-        joints = np.stack([s.joint_quats[c] if s.joint_quats is not None
-                           else np.tile([1.0, 0.0, 0.0, 0.0], (skel.n_joints, 1))
-                           for s in snaps])
-        clips.append(Clip(f"character_{traj.ids[c]}", times - times[0],
-                          np.stack([s.r[c] for s in snaps]),
-                          np.stack([s.quat[c] for s in snaps]), rest.copy(), joints))
-    return clips
+    return [Clip(f"character_{traj.ids[c]}", times - times[0],
+                 np.stack([p.root_p[c] for p in poses]), np.stack([p.root_q[c] for p in poses]),
+                 rest.copy(), np.stack([p.local[c] for p in poses])) for c in chars]

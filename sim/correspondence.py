@@ -7,9 +7,11 @@ walk/sidestep phases from the distance travelled along the heading frame's axes,
     (D_x, D_z) = (p(D_side / stride_side), p(D_front / stride_front)),   p(x) = x - ⌊x⌋   (8, 9)
 
 integrated over time with the trapezoidal rule (state per character). The stride lengths (metres
-per cycle) are the set's ``[correspondence]``: they match the cycle to the ground it covers, so
-feet do not slide. Dimensions a set adds beyond the paper's are held at their defaults unless
-the caller (the AI) sets them with :meth:`Correspondence.set`.
+per cycle) are the set's ``[correspondence]``; a :class:`PhaseMap` may replace eq. 8's p(·) and
+the stride by ones calibrated from the keyframes' own foot travel (:mod:`sim.display` does), and
+``shift`` moves a character's cycles without it travelling (settling to a standing phase).
+Dimensions a set adds beyond the paper's are held at their defaults unless the caller (the AI)
+sets them with :meth:`Correspondence.set`.
 
 :class:`Animator` adds the behaviour dimension: the values of B are adjacent (§5.2), so when the
 AI changes B the pose cross-fades from the old behaviour's subspace to the new one over the
@@ -20,6 +22,7 @@ where the fade is (the weights move at a bounded rate, so the pose is continuous
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,14 +33,48 @@ from sim.keyframes import KeyframeSet
 from sim.state import heading_frame
 
 
-class Correspondence:
-    """Stateful map R -> Q for N characters; ``update`` once per sample, in time order."""
+@dataclass(frozen=True)
+class PhaseMap:
+    """Distance travelled along one axis -> the phase of its cycle (eqs. 8, 9).
 
-    def __init__(self, kset: KeyframeSet, n: int) -> None:
+    ``stride`` metres per cycle. Without tables the phase is eq. 8's p(D / stride); with them
+    it is ``phase`` at the fraction ``u`` of the cycle's travel covered (both increasing, from
+    0 to 1), so that the stance foot keeps pace with the ground at every phase.
+    """
+
+    stride: float
+    u: np.ndarray | None = None
+    phase: np.ndarray | None = None
+
+    def __call__(self, cycles: np.ndarray) -> np.ndarray:
+        f = _p(cycles)
+        return f if self.u is None else np.interp(f, self.u, self.phase)
+
+    def travel(self, phase: np.ndarray) -> np.ndarray:
+        """The inverse: the fraction of a cycle's travel at which ``phase`` is reached."""
+        f = _p(phase)
+        return f if self.u is None else np.interp(f, self.phase, self.u)
+
+
+class Correspondence:
+    """Stateful map R -> Q for N characters; ``update`` once per sample, in time order.
+
+    ``maps`` are the (sideways, front) :class:`PhaseMap` (default: eq. 8 with the set's
+    strides); ``shift`` (N, 2) cycles added to each character's (sideways, front) travel;
+    ``max_rate`` (cycles/s), if given, caps how fast the cycles advance (the excess goes into
+    ``shift``: past a person's cadence the stride lengthens instead).
+    """
+
+    def __init__(self, kset: KeyframeSet, n: int,
+                 maps: tuple[PhaseMap, PhaseMap] | None = None,
+                 max_rate: float | None = None) -> None:
         self.kset = kset
         self.n = n
+        self.maps = maps or (PhaseMap(kset.stride_side), PhaseMap(kset.stride_front))
+        self.max_rate = max_rate
         self.d_front = np.zeros(n)
         self.d_side = np.zeros(n)
+        self.shift = np.zeros((n, 2))
         self._rate: np.ndarray | None = None  # (N, 2) last integrands (front, side)
         self._values = np.broadcast_to(kset.hub, (n, len(kset.dims))).copy()
         names = [d.name for d in kset.dims]
@@ -62,6 +99,10 @@ class Correspondence:
             step = 0.5 * (self._rate + rate) * dt
             self.d_front += step[:, 0]
             self.d_side += step[:, 1]
+            if self.max_rate is not None:
+                cycles = step[:, ::-1] / np.array([m.stride for m in self.maps])
+                most = self.max_rate * dt
+                self.shift += np.clip(cycles, -most, most) - cycles
         self._rate = rate
         return self.coords(theta)
 
@@ -71,12 +112,18 @@ class Correspondence:
         for name, value in (
             ("theta_x", theta[:, 0]),
             ("theta_z", theta[:, 2]),
-            ("d_x", _p(self.d_side / self.kset.stride_side)),
-            ("d_z", _p(self.d_front / self.kset.stride_front)),
+            ("d_x", self.maps[0](self.cycles()[:, 0])),
+            ("d_z", self.maps[1](self.cycles()[:, 1])),
         ):
             if name in slot:
                 q[:, slot[name]] = dims[slot[name]].wrap(value)
         return q
+
+
+    def cycles(self) -> np.ndarray:
+        """(N, 2) cycles travelled (sideways, front), shifts included."""
+        return np.column_stack([self.d_side / self.maps[0].stride,
+                                self.d_front / self.maps[1].stride]) + self.shift
 
 
 def _p(x: np.ndarray) -> np.ndarray:
@@ -99,11 +146,13 @@ def behavior_indices(kset: KeyframeSet, names: Sequence[str]) -> np.ndarray:
 class Animator:
     """Poses of N characters over time: correspondence, interpolation and B cross-fades."""
 
-    def __init__(self, space: PoseSpace, n: int, blend_time: float | None = None) -> None:
+    def __init__(self, space: PoseSpace, n: int, blend_time: float | None = None,
+                 maps: tuple[PhaseMap, PhaseMap] | None = None,
+                 max_rate: float | None = None) -> None:
         self.space = space
         self.kset = space.kset
         self.n = n
-        self.correspondence = Correspondence(self.kset, n)
+        self.correspondence = Correspondence(self.kset, n, maps, max_rate)
         self.blend_time = self.kset.blend_time if blend_time is None else blend_time
         self.weights: np.ndarray | None = None  # (N, nB) cross-fade weights, each in [0, 1]
 

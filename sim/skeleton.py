@@ -6,7 +6,10 @@ multiplies by the rigid body's world transform (r, quat) to draw the character. 
 (all local rotations identity) stands upright with the soles at y = -com_height.
 
 The skeleton lives in ``configs/skeleton.toml`` (rest positions in metres above the soles,
-which is how one measures a character) and is turned into parent-relative offsets here.
+which is how one measures a character) and is turned into parent-relative offsets here. Beside
+the joints it names surface points (heels, toe tips, hand tips: where the body meets the floor)
+and limbs (two-bone chains that end in a foot or a hand), which the display layer
+(:mod:`sim.display`) grounds and plants.
 """
 
 from __future__ import annotations
@@ -19,6 +22,35 @@ import numpy as np
 from common import rotations as rot
 from common.configfile import load_toml, resolve_config
 from common.errors import ConfigError
+
+LIMB_KINDS = ("foot", "hand")
+
+
+@dataclass(frozen=True)
+class SurfacePoint:
+    """A point fixed in a joint's frame: ``offset`` from the joint, in its rest frame."""
+
+    name: str
+    joint: int
+    offset: np.ndarray
+
+
+@dataclass(frozen=True)
+class Limb:
+    """A two-bone chain ``upper -> mid -> end`` (hip, knee, ankle; shoulder, elbow, wrist).
+
+    ``hinge`` is the mid joint's local axis about which a positive rotation closes the limb
+    (the knee's +x, the elbow's -x); ``contacts`` index the skeleton's point table
+    (:meth:`Skeleton.point_names`): the points that touch the floor when it supports.
+    """
+
+    name: str
+    kind: str  # one of LIMB_KINDS
+    upper: int
+    mid: int
+    end: int
+    hinge: np.ndarray
+    contacts: tuple[int, ...]
 
 
 @dataclass
@@ -38,6 +70,8 @@ class Skeleton:
     com_height: float
     height: float = 1.5
     source: str = ""
+    surface: list[SurfacePoint] = field(default_factory=list)
+    limbs: list[Limb] = field(default_factory=list)
     _index: dict[str, int] = field(default_factory=dict, repr=False, compare=False)
     _levels: list[np.ndarray] = field(default_factory=list, repr=False, compare=False)
 
@@ -68,6 +102,27 @@ class Skeleton:
     def bones(self) -> list[tuple[int, int]]:
         """(parent, child) pairs, one per non-root joint: what a renderer draws as capsules."""
         return [(int(p), j) for j, p in enumerate(self.parents) if p >= 0]
+
+    @property
+    def point_names(self) -> list[str]:
+        """The point table: every joint, then the surface points (what ``pose --positions``
+        writes and the display layer measures)."""
+        return self.names + [s.name for s in self.surface]
+
+    def point_index(self, name: str) -> int:
+        try:
+            return self.point_names.index(name)
+        except ValueError:
+            raise KeyError(f"no joint or surface point {name!r} in the skeleton") from None
+
+    def clearance(self) -> np.ndarray:
+        """(P,) how far each point of the table must stay above the floor so that the body
+        drawn around it does not sink: a joint's thickest bone (the one ending there or one
+        starting there); 0 for surface points, which lie on the skin already."""
+        c = self.radius.copy()
+        for p, j in self.bones():
+            c[p] = max(c[p], self.radius[j])
+        return np.concatenate([c, np.zeros(len(self.surface))])
 
 
 def rest_quats(skel: Skeleton, n: int) -> np.ndarray:
@@ -101,40 +156,108 @@ def load_skeleton(path: str | Path | None = None) -> Skeleton:
         at.append(sec.vector("at", 3))
         radius.append(sec.float("radius", min=0.0, min_exclusive=True, max=1.0))
         sec.check_unknown()
-    root.check_unknown()
     if not names:
         raise ConfigError(f"{p}: no [[joint]] tables")
     pos = np.array(at)
     par = np.array(parents)
     offsets = pos - np.where(par[:, None] >= 0, pos[np.maximum(par, 0)], [0.0, com_height, 0.0])
-    return Skeleton(names, par, offsets, np.array(radius), com_height, height, str(p))
+    surface = []
+    for sec in root.tables("point"):
+        name = sec.str("name")
+        if name in names or any(x.name == name for x in surface):
+            raise sec.error("name", "a joint or point of this name is already defined")
+        j = _joint_named(sec, "joint", names)
+        surface.append(SurfacePoint(name, j, np.array(sec.vector("at", 3)) - pos[j]))
+        sec.check_unknown()
+    skel = Skeleton(names, par, offsets, np.array(radius), com_height, height, str(p), surface)
+    for sec in root.tables("limb"):
+        skel.limbs.append(_limb(sec, skel))
+    root.check_unknown()
+    return skel
+
+
+def _joint_named(sec, key: str, names: list[str]) -> int:
+    name = sec.str(key)
+    if name not in names:
+        raise sec.error(key, "unknown joint")
+    return names.index(name)
+
+
+def _limb(sec, skel: Skeleton) -> Limb:
+    """One [[limb]]: a chain upper -> mid -> end of parent and child joints."""
+    name = sec.str("name")
+    if any(limb.name == name for limb in skel.limbs):
+        raise sec.error("name", "a limb of this name is already defined")
+    kind = sec.str("kind", choices=LIMB_KINDS)
+    upper, mid, end = (_joint_named(sec, k, skel.names) for k in ("upper", "mid", "end"))
+    if skel.parents[mid] != upper or skel.parents[end] != mid:
+        raise sec.error("end", "upper, mid and end must be parent and child in turn")
+    hinge = np.array(sec.vector("hinge", 3))
+    if not np.linalg.norm(hinge) > 0:
+        raise sec.error("hinge", "must be a non-zero axis")
+    points = skel.point_names
+    contacts = sec._get("contacts", [])  # a list of names: no typed getter for it
+    if not isinstance(contacts, list) or not contacts or not all(c in points for c in contacts):
+        raise sec.error("contacts", "must list joints or surface points of the skeleton")
+    sec.check_unknown()
+    return Limb(name, kind, upper, mid, end, hinge / np.linalg.norm(hinge),
+                tuple(points.index(c) for c in contacts))
 
 
 def forward_kinematics(skel: Skeleton, quats: np.ndarray) -> np.ndarray:
     """Every joint's transform in S_r: (N, J, 4, 4) from local rotations (N, J, 4) [w,x,y,z].
 
-    Joint j's frame is ``T(parent) @ translate(offsets[j]) @ rotate(quats[:, j])``; the loop
-    runs over depth levels of the hierarchy (all joints of one depth at once), never over
-    characters.
+    Joint j's frame is ``T(parent) @ translate(offsets[j]) @ rotate(quats[:, j])``
+    (:func:`world_pose` with S_r at the origin).
     """
     q = np.asarray(quats, dtype=float)
     if q.ndim != 3 or q.shape[1:] != (skel.n_joints, 4):
         raise ValueError(f"quats must be (N, {skel.n_joints}, 4), got {q.shape}")
     n = q.shape[0]
-    local = rot.to_matrix(q)
+    world_r, world_p = world_pose(skel, np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+                                  np.zeros((n, 3)), q)
+    return transforms(world_r, world_p)
+
+
+def transforms(world_r: np.ndarray, world_p: np.ndarray) -> np.ndarray:
+    """(N, J, 4, 4) homogeneous transforms of rotations (N, J, 3, 3) and positions (N, J, 3)."""
+    out = np.zeros(world_r.shape[:-2] + (4, 4))
+    out[..., :3, :3] = world_r
+    out[..., :3, 3] = world_p
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def world_pose(skel: Skeleton, root_q: np.ndarray, root_p: np.ndarray, quats: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Every joint's world rotation (N, J, 3, 3) and position (N, J, 3) for local rotations
+    ``quats`` (N, J, 4) with S_r placed at ``root_p`` (N, 3) turned by ``root_q`` (N, 4).
+
+    The loop runs over depth levels of the hierarchy (all joints of one depth at once), never
+    over characters.
+    """
+    n = quats.shape[0]
+    local = rot.to_matrix(quats)
+    root = rot.to_matrix(np.asarray(root_q, dtype=float))[:, None]
     world_r = np.empty_like(local)
     world_p = np.empty((n, skel.n_joints, 3))
     for level in skel._levels:
         par = skel.parents[level]
         if par[0] < 0:  # the root level: the root alone, attached to S_r itself
-            world_r[:, level] = local[:, level]
-            world_p[:, level] = skel.offsets[level]
+            world_r[:, level] = root @ local[:, level]
+            world_p[:, level] = root_p[:, None] + (root @ skel.offsets[level][..., None])[..., 0]
             continue
         pr = world_r[:, par]
         world_r[:, level] = pr @ local[:, level]
-        world_p[:, level] = world_p[:, par] + np.einsum("njab,jb->nja", pr, skel.offsets[level])
-    out = np.zeros((n, skel.n_joints, 4, 4))
-    out[..., :3, :3] = world_r
-    out[..., :3, 3] = world_p
-    out[..., 3, 3] = 1.0
-    return out
+        world_p[:, level] = world_p[:, par] + (pr @ skel.offsets[level][..., None])[..., 0]
+    return world_r, world_p
+
+
+def point_positions(skel: Skeleton, world_r: np.ndarray, world_p: np.ndarray) -> np.ndarray:
+    """(N, P, 3) world positions of the point table (joints, then surface points)."""
+    if not skel.surface:
+        return world_p
+    j = np.array([s.joint for s in skel.surface])
+    off = np.array([s.offset for s in skel.surface])
+    return np.concatenate([world_p, world_p[:, j] + (world_r[:, j] @ off[..., None])[..., 0]],
+                          axis=1)

@@ -45,12 +45,12 @@ def test_both_sets_pose_copies_of_one_motion_side_by_side(push_csv, stiff_set):
     assert abs(apart[0] @ view[0, :3]) == pytest.approx(COMPARE_GAP)  # across the screen
     np.testing.assert_array_equal(both.quat[:, 0], both.quat[:, 1])
     times = traj.frame_times(20.0)
-    split = [s.joint_quats for s in posed(both, times, SplitPoser(
+    split = [s.pose.local for s in posed(both, times, SplitPoser(
         [KeyframePoser(), KeyframePoser(str(stiff_set))]))]
-    alone = {name: [s.joint_quats[0] for s in posed(traj, times, KeyframePoser(path))]
+    alone = {name: [s.pose.local[0] for s in posed(traj, times, KeyframePoser(path))]
              for name, path in (("a", None), ("b", str(stiff_set)))}
-    np.testing.assert_allclose([q[0] for q in split], alone["a"])
-    np.testing.assert_allclose([q[1] for q in split], alone["b"])
+    np.testing.assert_allclose([q[0] for q in split], alone["a"], atol=1e-9)
+    np.testing.assert_allclose([q[1] for q in split], alone["b"], atol=1e-9)
     assert not np.allclose(alone["a"], alone["b"])  # the styles differ on the same motion
 
 

@@ -128,15 +128,16 @@ def test_keyframe_pose_changes_the_falling_body(off, push_csv):
     traj = load_trajectory(push_csv)
     poser = KeyframePoser()
     t_fall = float(traj.t[np.argmax(traj.state[:, 0] == "falling")]) + 0.3
-    q = None
+    pose = None
     for t in traj.t[traj.t <= t_fall]:
-        q = poser(traj.snapshot(float(t)))
+        pose = poser(traj.snapshot(float(t)))
+    q = pose.local
     assert q.shape == (1, poser.skeleton.n_joints, 4)
     assert np.abs(q[..., 0]).min() < 0.99  # some joint bent away from the rest pose
     cam = Camera(target=np.array([0.0, 0.6, -0.5]), distance=4.0, follow=False)
     snap = traj.snapshot(t_fall)
     _, rest = silhouette(off, SceneBuilder().build(snap, hud=[]), cam)
-    snap.joint_quats = q
+    snap.pose = pose
     _, posed = silhouette(off, SceneBuilder().build(snap, hud=[]), cam)
     assert (rest ^ posed).sum() > 0.15 * rest.sum()
 
