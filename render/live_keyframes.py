@@ -25,6 +25,7 @@ import numpy as np
 from common.errors import UserError
 from common.watch import FileWatch
 from render.snapshot import KeyframePoser, Snapshot
+from sim.display import DisplayedPose
 
 SHOW_S = 4.0  # s the "reloaded" note stays on the HUD
 GHOST_GAP = 1.8  # m beside each character, across the view
@@ -113,17 +114,17 @@ class LiveKeyframes:
         """``snap`` posed by the current set; with the ghost on, the previous set's pose of
         each character beside it (``GHOST_GAP`` along ``right``, the screen's x), as extra
         characters numbered after the live ones (so a poke on a ghost goes nowhere)."""
-        q = self.poser(snap) if self.poser is not None else None
+        pose = self.poser(snap) if self.poser is not None else None
         ghost = self.previous(snap) if self.previous is not None else None
-        snap.joint_quats = q
+        snap.pose = pose
         snap.status = snap.status + self.hud()
-        if not self.ghost or ghost is None or q is None:
+        if not self.ghost or ghost is None or pose is None:
             return snap
         n = snap.n
         both = Snapshot(t=snap.t, r=np.concatenate([snap.r, snap.r + GHOST_GAP * right]),
                         quat=np.concatenate([snap.quat, snap.quat]),
                         ids=np.concatenate([snap.char_ids(), n + np.arange(n)]),
-                        joint_quats=np.concatenate([q, ghost]),
+                        pose=DisplayedPose.join([pose, ghost.moved(GHOST_GAP * right)]),
                         state=None if snap.state is None else snap.state * 2,
                         behavior=None if snap.behavior is None else snap.behavior * 2,
                         force=snap.force, point=snap.point, objects=snap.objects,

@@ -268,6 +268,11 @@ class DisplayedPose:
         """Some of the characters."""
         return DisplayedPose(self.t, self.skeleton, *(getattr(self, f)[rows] for f in _ARRAYS))
 
+    def moved(self, offset: np.ndarray) -> DisplayedPose:
+        """The same poses displaced by ``offset`` (3,) in the world (a ghost beside)."""
+        return replace(self, root_p=self.root_p + offset, world_p=self.world_p + offset,
+                       points=self.points + offset)
+
     @staticmethod
     def join(poses: list[DisplayedPose]) -> DisplayedPose:
         """Characters posed apart (by several displays), as one pose."""
@@ -443,7 +448,8 @@ class Display:
 
     def continue_from(self, other: Display) -> None:
         """Go on from where ``other`` (of another keyframe set, same characters) is: the
-        distance walked, the behaviour fades, the locks, the flinch and the last pose."""
+        distance walked, the behaviour fades, the locks and the flinch. The new set's pose
+        shows at once (the joint speed limit starts afresh from it)."""
         corr, was = self.animator.correspondence, other.animator.correspondence
         corr.d_front, corr.d_side = was.d_front.copy(), was.d_side.copy()
         corr.shift = was.shift.copy()
@@ -602,15 +608,18 @@ class Display:
         # how high each limb's contact is: a foot's as if it stood flat, a hand's tip
         contact = np.stack([h[:, c].min(axis=1) for c in self.contacts], axis=1)
         sole = np.where(self.is_foot, wp[:, self.ends, 1] - self.end_height, contact)
-        # lying, the trunk rests on the floor whatever the limbs do (they are lifted onto it)
-        dy = -((1.0 - lying) * self._support(free_low, trunk_low, sole) + lying * trunk_low)
+        def support() -> np.ndarray:  # lying, the trunk rests on the floor whatever the limbs do
+            return -((1.0 - lying) * self._support(free_low, trunk_low, sole) + lying * trunk_low)
+
+        dy = support()
         ik_rows = np.zeros((self.n, self.n_limbs), dtype=bool)
         if self.cfg.feet.enabled:
             warped = self._warp(frame, wp[:, self.ends], wp[:, self.uppers], 1.0 - lying)
             ik_rows = np.linalg.norm(warped - wp[:, self.ends], axis=-1) > 1e-5
+            self._step_locks(dt, frame, state, b, wr[:, self.ends], warped + dy[:, None, None] * UP,
+                             contact + dy[:, None], sole + dy[:, None], rest)
+            dy = support()  # as the locks now hold
             ends = warped + dy[:, None, None] * UP
-            self._step_locks(dt, frame, state, b, wr[:, self.ends], ends, contact + dy[:, None],
-                             sole + dy[:, None], rest)
             drop = self._reach(wp[:, self.uppers] + dy[:, None, None] * UP, ends, ik_rows)
             dy = dy - drop
             ends = ends - drop[:, None, None] * UP
@@ -826,7 +835,7 @@ class Display:
 
 
 # what :meth:`Display.continue_from` carries over (besides the correspondence)
-_STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t", "_acting", "mode",
+_STATE = ("_t", "_flinch_x", "_flinch_v", "_impact_t", "_acting", "mode",
           "weight", "progress", "duration", "arc", "anchor", "yaw", "_prev_ends", "_speed",
           "settled", "sole_frozen")
 

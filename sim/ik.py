@@ -49,14 +49,21 @@ def solve(skel: Skeleton, limbs: list[Limb], local: np.ndarray, world_r: np.ndar
     l2 = np.linalg.norm(c - b, axis=1)
     to_t = target - a
     d = np.clip(np.linalg.norm(to_t, axis=1), np.abs(l1 - l2) + 1e-6, (l1 + l2) * REACH)
-    # Bend about the mid joint's own hinge, by the signed angle from the upper bone's direction
-    # to the lower's: the limb always bends the way its joint does (no flips when straight).
-    h = (rm @ hinge[..., None])[..., 0]
-    u1, u2 = (b - a) / l1[:, None], (c - b) / l2[:, None]
-    bent = np.arctan2(_dot(_cross(u1, u2), h), _dot(u1, u2))
-    want = np.pi - np.arccos(np.clip((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2), -1.0, 1.0))
-    bend = axis_angle_matrix(h, want - bent)
-    bc = c - b
+    # The mid joint opens or closes in the plane its bones make when it is bent the way its
+    # hinge bends (exact); straight or bent backward, about the hinge itself, by the signed
+    # angle between the bones, so it never flips.
+    ba, bc = a - b, c - b
+    cur = np.arccos(np.clip(_dot(ba, bc) / (l1 * l2), -1.0, 1.0))  # interior angle
+    want = np.arccos(np.clip((l1 * l1 + l2 * l2 - d * d) / (2.0 * l1 * l2), -1.0, 1.0))
+    opening = -(rm @ hinge[..., None])[..., 0]
+    plane = _cross(ba, bc)
+    norm = np.linalg.norm(plane, axis=1)
+    right_way = (norm > 1e-3 * l1 * l2) & (_dot(plane, opening) > 0.0)
+    u1, u2 = -ba / l1[:, None], bc / l2[:, None]
+    bent = np.arctan2(-_dot(_cross(u1, u2), opening), _dot(u1, u2))  # how far it is closed
+    axis = np.where(right_way[:, None], plane / np.maximum(norm, 1e-12)[:, None], opening)
+    bend = axis_angle_matrix(axis, np.where(right_way, want - cur, (np.pi - want) - bent)
+                             * np.where(right_way, 1.0, -1.0))
     rm2 = bend @ rm
     c2 = b + (bend @ bc[..., None])[..., 0]
     # Swing the upper joint the shortest way from where the end is now to the target.

@@ -114,7 +114,7 @@ def _positions(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out)
     if out.suffix.lower() == ".json":
-        with atomic_output(out) as f:
+        with atomic_output(out, "--out") as f:
             f.write(json.dumps(_as_json(skel, frames, traj.ids, figures)))
     else:
         write_positions(out, skel.point_names, frames)
@@ -135,7 +135,7 @@ def write_positions(path: Path, names: list[str], frames: list[tuple]) -> None:
     """The positions CSV: one row per (t, id), three columns per point, then ``planted``
     (the planted limbs' names joined by '+', empty when none)."""
     header = ["t", "id"] + [f"{n}_{c}" for n in names for c in "xyz"] + ["planted"]
-    with atomic_output(path) as f:
+    with atomic_output(path, "--out") as f:
         f.write(",".join(header) + "\n")
         for t, i, pts, planted in frames:
             f.write(f"{t:.4f},{i}," + ",".join(f"{v:.5f}" for v in pts.ravel().tolist())

@@ -38,14 +38,14 @@ def test_a_saved_set_reloads_a_broken_one_is_refused_and_the_ghost_shows_the_old
     live = LiveKeyframes(str(path), clock=lambda: now[0])
     right = np.array([1.0, 0.0, 0.0])
     shoulder = live.poser.skeleton.index("shoulder_l")
-    before = live.pose(_standing(0.0), right).joint_quats.copy()
+    before = live.pose(_standing(0.0), right).pose.local.copy()
     path.write_text(RAISED)
     live.poll()  # within POLL_S of the first look: not yet
     assert live.reloads == 0
     now[0] += POLL_S
     live.poll()
     assert live.reloads == 1 and live.hud() == ["keyframes reloaded: set.toml"]
-    after = live.pose(_standing(0.01), right).joint_quats.copy()
+    after = live.pose(_standing(0.01), right).pose.local.copy()
     turned = np.degrees(2 * np.arccos(np.clip(np.sum(before[0] * after[0], -1), -1, 1)))
     assert turned[shoulder] > 60 and np.delete(turned, shoulder).max() < 1e-6
     now[0] += SHOW_S
@@ -55,13 +55,13 @@ def test_a_saved_set_reloads_a_broken_one_is_refused_and_the_ghost_shows_the_old
     live.poll()
     assert live.reloads == 1 and "not valid TOML" in live.hud()[0]
     assert "keeping the last good set" in live.hud()[0]
-    np.testing.assert_allclose(live.pose(_standing(0.02), right).joint_quats, after)
+    np.testing.assert_allclose(live.pose(_standing(0.02), right).pose.local, after)
     live.toggle_ghost()
     both = live.pose(_standing(0.03), right)
     assert both.n == 2 and list(both.char_ids()) == [0, 1]
     np.testing.assert_allclose(both.r[1] - both.r[0], [1.8, 0.0, 0.0])
-    np.testing.assert_allclose(both.joint_quats[0], after[0])
-    np.testing.assert_allclose(both.joint_quats[1], before[0], atol=1e-12)  # the old set
+    np.testing.assert_allclose(both.pose.local[0], after[0])
+    np.testing.assert_allclose(both.pose.local[1], before[0], atol=1e-12)  # the old set
 
 
 def test_the_live_window_reloads_the_set_and_keeps_running_on_a_broken_one(tmp_path, cfg,
@@ -73,15 +73,15 @@ def test_the_live_window_reloads_the_set_and_keeps_running_on_a_broken_one(tmp_p
         with LiveView(proc, size=(320, 240), visible=False, keyframes=str(path)) as view:
             view.run(0.3)
             shoulder = view.keyframes.poser.skeleton.index("shoulder_l")
-            first = view.drawn.joint_quats[0, shoulder].copy()
+            first = view.drawn.pose.local[0, shoulder].copy()
             path.write_text(RAISED)
             view.run(1.0)  # reloaded within a second
-            raised = view.drawn.joint_quats[0, shoulder].copy()
+            raised = view.drawn.pose.local[0, shoulder].copy()
             assert "keyframes reloaded: set.toml" in _hud(view)
             path.write_text(BROKEN)
             view.run(1.0)
             assert "keyframes NOT reloaded" in _hud(view) and "not valid TOML" in _hud(view)
-            kept = view.drawn.joint_quats[0, shoulder].copy()
+            kept = view.drawn.pose.local[0, shoulder].copy()
             view.win._on_key(view.win.handle, glfw.KEY_G, 0, glfw.PRESS, 0)
             view.run(0.3)
             ghosted = view.drawn
@@ -94,4 +94,4 @@ def test_the_live_window_reloads_the_set_and_keeps_running_on_a_broken_one(tmp_p
     assert angle > 60
     np.testing.assert_allclose(kept, raised, atol=1e-9)
     assert ghosted.n == 2 and "ghost: the keyframes before the last reload" in _hud(view)
-    np.testing.assert_allclose(ghosted.joint_quats[1, shoulder], first, atol=1e-6)
+    np.testing.assert_allclose(ghosted.pose.local[1, shoulder], first, atol=1e-6)
