@@ -169,12 +169,15 @@ class Animator:
             self.weights = np.clip(self.weights + np.where(target > 0, step, -step), 0.0, 1.0)
         return self.blend(q, self.weights)
 
-    def blend(self, q: np.ndarray, weights: np.ndarray) -> np.ndarray:
-        """Cross-fade the behaviours' poses at q with fade weights (N, nB)."""
+    def blend(self, q: np.ndarray, weights: np.ndarray, space: PoseSpace | None = None
+              ) -> np.ndarray:
+        """Cross-fade the behaviours' poses at q with fade weights (N, nB) (of another set's
+        ``space``: what it would show here)."""
+        space = self.space if space is None else space
         w = weights * weights * (3.0 - 2.0 * weights)  # ease in and out
         w /= w.sum(axis=1, keepdims=True)
         main = np.argmax(w, axis=1)
-        out = self.space.pose(q, main)
+        out = space.pose(q, main)
         mixing = np.flatnonzero(w.max(axis=1) < 1.0)
         if len(mixing) == 0:
             return out
@@ -183,7 +186,7 @@ class Animator:
             others = mixing[(w[mixing, b] > 0.0) & (main[mixing] != b)]
             if len(others) == 0:
                 continue
-            pose = self.space.pose_in(q[others], b)
+            pose = space.pose_in(q[others], b)
             ref = out[others]
             sign = np.where(np.sum(pose * ref, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
             rows = np.searchsorted(mixing, others)

@@ -429,6 +429,7 @@ class Display:
         self.animator = Animator(self.space, n, maps=self._maps, max_rate=cap)
         self._t: float | None = None
         self._prev_local: np.ndarray | None = None
+        self._edited_from: PoseSpace | None = None
         self._flinch_x = np.zeros((n, 3))
         self._flinch_v = np.zeros((n, 3))
         self._impact_t = np.full(n, -np.inf)
@@ -448,8 +449,9 @@ class Display:
 
     def continue_from(self, other: Display) -> None:
         """Go on from where ``other`` (of another keyframe set, same characters) is: the
-        distance walked, the behaviour fades, the locks and the flinch. The new set's pose
-        shows at once (the joint speed limit starts afresh from it)."""
+        distance walked, the behaviour fades, the locks, the flinch and the last pose. What the
+        new set changes shows at once: on the next update the joints it poses differently are
+        not held to the joint speed limit."""
         corr, was = self.animator.correspondence, other.animator.correspondence
         corr.d_front, corr.d_side = was.d_front.copy(), was.d_side.copy()
         corr.shift = was.shift.copy()
@@ -458,6 +460,7 @@ class Display:
         if weights is not None and weights.shape[1] == len(self.kset.behaviors):
             self.animator.weights = weights.copy()
         same = other.skel.n_joints == self.skel.n_joints and other.n_limbs == self.n_limbs
+        self._edited_from = other.space if same and other.space is not self.space else None
         for name in _STATE:
             value = getattr(other, name)
             if same or not isinstance(value, np.ndarray) or name.startswith("_flinch"):
@@ -487,6 +490,12 @@ class Display:
         if rest is not None:
             self._settle(dt, rest)
         local = self.animator.update(dt, frame.rdot, frame.theta, b)
+        edited = None
+        if self._edited_from is not None:  # the first pose of a set that replaced another
+            q = self.animator.correspondence.coords(frame.theta)
+            before = self.animator.blend(q, self.animator.weights, self._edited_from)
+            edited = rot.angle_between(before, local) > 1e-9
+            self._edited_from = None
         if not cfg.enabled:
             return self._pose(frame.t, local, quat, r, np.zeros((self.n, self.n_limbs), bool))
         force = np.zeros((self.n, 3)) if frame.force is None else np.asarray(frame.force, float)
@@ -496,7 +505,7 @@ class Display:
         self._acting = acting
         if cfg.flinch.enabled:
             local = self._flinch(dt, local, quat, r, force, point)
-        local = self._limit(dt, frame.t, local)
+        local = self._limit(dt, frame.t, local, edited)
         self._prev_local = local
         if not cfg.ground.enabled:
             return self._pose(frame.t, local, quat, r, np.zeros((self.n, self.n_limbs), bool))
@@ -573,9 +582,11 @@ class Display:
 
     # -- joint speed limit -------------------------------------------------------------------
 
-    def _limit(self, dt: float, t: float, local: np.ndarray) -> np.ndarray:
+    def _limit(self, dt: float, t: float, local: np.ndarray, free: np.ndarray | None = None
+               ) -> np.ndarray:
         """The keyframe pose turned from the last one no faster than ``max_joint_speed``,
-        except just after an impact (the feet's IK then follows the ground)."""
+        except just after an impact and for the joints ``free`` (N, J) (the feet's IK then
+        follows the ground)."""
         lim = self.cfg.limits
         prev = self._prev_local
         if prev is None or not lim.enabled:
@@ -583,6 +594,8 @@ class Display:
         angle = rot.angle_between(prev, local)
         most = lim.max_joint_speed * dt
         exempt = ((t - self._impact_t) <= lim.impact_window)[:, None]
+        if free is not None:
+            exempt = exempt | free
         frac = np.where((angle > most) & ~exempt, most / np.maximum(angle, 1e-12), 1.0)
         if np.all(frac >= 1.0):
             return local
@@ -835,7 +848,7 @@ class Display:
 
 
 # what :meth:`Display.continue_from` carries over (besides the correspondence)
-_STATE = ("_t", "_flinch_x", "_flinch_v", "_impact_t", "_acting", "mode",
+_STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t", "_acting", "mode",
           "weight", "progress", "duration", "arc", "anchor", "yaw", "_prev_ends", "_speed",
           "settled", "sole_frozen")
 

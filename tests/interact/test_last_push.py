@@ -65,7 +65,7 @@ class Watch:
         self.live.follow(lp.pushes, lp.replays, lp.replaying)
         pose = None
         if step % 10 == 0:
-            pose = self.live.pose(_snapshot(s), np.array([1.0, 0.0, 0.0])).joint_quats[0]
+            pose = self.live.pose(_snapshot(s), np.array([1.0, 0.0, 0.0])).pose.local[0]
         self.rows.append((lp.replays, step, body, pose))
 
     def segment(self, replay: int) -> dict[int, tuple[np.ndarray, np.ndarray | None]]:
@@ -127,8 +127,9 @@ def test_with_an_edited_set_only_the_poses_differ_and_they_are_the_edited_sets(e
     for k in steps:
         b = first[k][0]
         snap = Snapshot(t=k * 1e-3, r=b[None, :3], quat=b[None, 3:7], rdot=b[None, 7:10],
-                        theta=b[None, 10:13], behavior=[BEHAVIOR_NAMES[int(b[-1])]])
-        poses.append(ref(snap)[0])
+                        theta=b[None, 10:13], state=[STATE_NAMES[int(b[-2])]],
+                        behavior=[BEHAVIOR_NAMES[int(b[-1])]])
+        poses.append(ref(snap).local[0])
     np.testing.assert_allclose(np.array(poses), np.array([again[k][1] for k in steps]),
                                atol=1e-12)
 
