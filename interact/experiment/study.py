@@ -26,7 +26,8 @@ from interact.experiment.trials import TrialRecord, run_batch
 from render.camera import Camera
 from render.snapshot import KeyframePoser, SceneBuilder, Snapshot
 from sim.config import SimConfig
-from sim.state import BEHAVIOR_NAMES
+from sim.display import DisplayedPose
+from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 FPS = 60.0  # window frames per second (the clip itself is the protocol's fps)
 KEYS = {
@@ -66,22 +67,24 @@ def study_trials(cfg: SimConfig, proto: Protocol, count: int, seed: int) -> list
 @dataclass
 class _Clip:
     record: TrialRecord
-    joint_quats: np.ndarray  # (F, J, 4): the keyframe pose of each frame
+    poses: list[DisplayedPose]  # the displayed character of each frame
 
     @property
     def duration(self) -> float:
-        return (len(self.joint_quats) - 1) / self.record.seen.fps
+        return (len(self.poses) - 1) / self.record.seen.fps
 
 
 def _clip(rec: TrialRecord) -> _Clip:
     """The trial's frames with their poses, as the renderer's keyframe poser makes them."""
     poser = KeyframePoser()
     h = rec.hidden
-    quats = [poser(Snapshot(t=float(h.t[i]), r=h.r[i:i + 1], quat=h.quat[i:i + 1],
+    poses = [poser(Snapshot(t=float(h.t[i]), r=h.r[i:i + 1], quat=h.quat[i:i + 1],
                             rdot=h.rdot[i:i + 1], theta=h.theta[i:i + 1],
-                            behavior=[BEHAVIOR_NAMES[h.behavior[i]]]))[0]
+                            state=[STATE_NAMES[h.state[i]]],
+                            behavior=[BEHAVIOR_NAMES[h.behavior[i]]],
+                            force=h.force[i:i + 1], point=h.point[i:i + 1]))
              for i in range(len(h.t))]
-    return _Clip(rec, np.stack(quats))
+    return _Clip(rec, poses)
 
 
 @dataclass
@@ -186,7 +189,7 @@ class Study:
         if a["pos"] is not None and a["dir"] is not None and a["h"] is not None:
             point, force = self._answer_arrow(clip.record, a)
         return Snapshot(t=float(h.t[i] - h.t[0]), r=h.r[i:i + 1], quat=h.quat[i:i + 1],
-                        joint_quats=clip.joint_quats[i:i + 1], force=force, point=point)
+                        pose=clip.poses[i], force=force, point=point)
 
     def _answer_arrow(self, rec: TrialRecord, a) -> tuple[np.ndarray, np.ndarray]:
         """The chosen push drawn where the character stood before it (Figure 9's arrow)."""

@@ -48,7 +48,7 @@ class Seen:
 @dataclass
 class Hidden:
     """What a viewer does not see: per frame, the rigid-body state, the controller state
-    and the behaviour (indices into sim.state's names)."""
+    and the behaviour (indices into sim.state's names), and the push."""
 
     t: np.ndarray  # (F,)
     r: np.ndarray  # (F, 3)
@@ -58,6 +58,8 @@ class Hidden:
     state: np.ndarray  # (F,)
     behavior: np.ndarray  # (F,)
     animation: np.ndarray  # (F,) the dominant animation (patterns.AnimationLabeler)
+    force: np.ndarray  # (F, 3) the external force on the character (the push)
+    point: np.ndarray  # (F, 3) where it acts
 
 
 @dataclass
@@ -120,8 +122,10 @@ def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
             pushed = np.flatnonzero(s.time >= push_start)
             if len(pushed):
                 anim[pushed] = labeler(q[pushed], behavior_map[s.behavior[pushed]])
-        frames.append((s.time, viewer(s).astype(np.float32), s.r, s.quat, s.rdot, s.theta,
-                       s.state.astype(np.int8), s.behavior.astype(np.int8), anim))
+        force, point = world.applied_force.copy(), world.applied_point.copy()
+        frames.append((s.time, viewer(s, force, point).astype(np.float32), s.r, s.quat, s.rdot,
+                       s.theta, s.state.astype(np.int8), s.behavior.astype(np.int8), anim,
+                       force, point))
         still = ((s.state == UPRIGHT) & (np.linalg.norm(s.rdot, axis=1) < k.rest_speed)
                  & (np.linalg.norm(s.omega, axis=1) < k.rest_rate) & (s.time >= push_end))
         rest_since = np.where(still, np.where(np.isnan(rest_since), s.time, rest_since), np.nan)
@@ -129,7 +133,7 @@ def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
                             | (s.time >= deadline))
         end[over] = len(frames) - 1
         rested[over] = rest_since[over]
-    t, joints, r, quat, rdot, theta, state, behavior, anim = (
+    t, joints, r, quat, rdot, theta, state, behavior, anim, force, point = (
         np.stack(x) for x in zip(*frames, strict=True))
     names = tuple(viewer.joint_names)
     out = []
@@ -140,7 +144,7 @@ def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
             spec=spec,
             seen=Seen(watch.fps, joints[f, i].copy(), names),
             hidden=Hidden(t[f], r[f, i], quat[f, i], rdot[f, i], theta[f, i], state[f, i],
-                          behavior[f, i], anim[f, i]),
+                          behavior[f, i], anim[f, i], force[f, i], point[f, i]),
             rest_after=rest,
         ))
     return out

@@ -1,23 +1,21 @@
 """What a viewer of a trial sees: the world positions of the displayed skeleton's joints.
 
-This is the one place that turns the simulation's state into what is drawn, for the
-observer and the contact sheets: the keyframe pose at the rigid body's point of Q (the
-correspondence function and the behaviour cross-fades, as ``render.snapshot.KeyframePoser``
-feeds the renderer), put through the skeleton's forward kinematics in S_r and the rigid
-body's world transform, exactly as ``render.character.CharacterModel`` places the drawn
-body parts. It is stateful (it integrates the distance walked), so it must see every
-frame in time order.
+The observer and the contact sheets see the character exactly as it is drawn: the displayed
+pose of :class:`sim.display.Display` (the keyframe pose at the rigid body's point of Q, after
+the display layers that plant its feet, ground it and make it flinch at a push), the one code
+path the renderer's ``render.snapshot.KeyframePoser`` goes through too. It is stateful (it
+integrates the distance walked, holds the foot locks), so it must see every frame in time
+order.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sim.correspondence import Animator, behavior_indices
+from sim.display import BodyFrame, Display, load_display_config
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
-from sim.skeleton import forward_kinematics
-from sim.state import BEHAVIOR_NAMES, CharacterState
+from sim.state import CharacterState
 
 
 class DisplayedJoints:
@@ -27,17 +25,14 @@ class DisplayedJoints:
                  space: PoseSpace | None = None) -> None:
         self.space = space or PoseSpace(load_keyframe_set(keyframes))
         self.skeleton = self.space.kset.skeleton
-        self.animator = Animator(self.space, n)
-        self._behavior_map = behavior_indices(self.space.kset, BEHAVIOR_NAMES)
-        self._t: float | None = None
+        self.display = Display(self.space, n, load_display_config())
 
     @property
     def joint_names(self) -> list[str]:
         return list(self.skeleton.names)
 
-    def __call__(self, s: CharacterState) -> np.ndarray:
-        dt = 0.0 if self._t is None else s.time - self._t
-        self._t = s.time
-        q = self.animator.update(dt, s.rdot, s.theta, self._behavior_map[s.behavior])
-        local = forward_kinematics(self.skeleton, q)[:, :, :3, 3]
-        return s.r[:, None, :] + np.einsum("nij,nkj->nki", s.rot, local)
+    def __call__(self, s: CharacterState, force: np.ndarray | None = None,
+                 point: np.ndarray | None = None) -> np.ndarray:
+        """The joints at the world's state ``s`` with the external ``force`` (N, 3) acting at
+        ``point`` (N, 3) on each character (``World.applied_force``/``applied_point``)."""
+        return self.display.update(BodyFrame.from_state(s, force, point)).world_p

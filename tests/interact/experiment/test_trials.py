@@ -12,7 +12,6 @@ from interact.experiment.design import figure9_grid
 from interact.experiment.observer import viewer_axes
 from interact.experiment.trials import run_batch, run_trials, trial_specs
 from render.snapshot import KeyframePoser, Snapshot
-from sim.skeleton import forward_kinematics
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
 
@@ -61,17 +60,11 @@ def test_the_viewers_joints_are_what_the_renderer_draws(small_batch):
         for i in range(len(h.t)):
             snap = Snapshot(t=float(h.t[i]), r=h.r[i:i + 1], quat=h.quat[i:i + 1],
                             rdot=h.rdot[i:i + 1], theta=h.theta[i:i + 1],
-                            behavior=[BEHAVIOR_NAMES[h.behavior[i]]])
-            local = forward_kinematics(poser.skeleton, poser(snap))[0, :, :3, 3]
-            rot = np.asarray(snap_rot(h.quat[i]))
-            drawn = h.r[i] + local @ rot.T
+                            state=[STATE_NAMES[h.state[i]]],
+                            behavior=[BEHAVIOR_NAMES[h.behavior[i]]],
+                            force=h.force[i:i + 1], point=h.point[i:i + 1])
+            drawn = poser(snap).joints()[0, :, :3, 3]  # the joints the renderer draws
             assert np.abs(drawn - rec.seen.joints[i]).max() < 1e-4
-
-
-def snap_rot(q: np.ndarray) -> np.ndarray:
-    from common import rotations
-
-    return rotations.to_matrix(q[None])[0]
 
 
 def test_a_process_pool_runs_the_same_trials_sorted(cfg, short_protocol, few_conditions):
