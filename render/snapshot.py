@@ -59,7 +59,8 @@ class Snapshot:
     ``poke`` is the mouse's force being set up on screen: (point (3,), force (3,)) or None.
     ``arrows`` are the force arrows to draw when the sender knows more than the force now (a
     recorded push, held after it ended): per character (force (N, 3), point (N, 3), impulse
-    N·s (N,), alpha (N,)), alpha 0 = none; None: draw the forces acting now.
+    N·s (N,; NaN: size by the force), alpha (N,)), alpha 0 = none; None: the builder's
+    :class:`ArrowMemory` holds the forces it sees.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
 
@@ -121,7 +122,9 @@ def force_arrows(point: np.ndarray, force: np.ndarray, color: tuple = ARROW_COLO
     starting there (the mouse's spring, which pulls toward the cursor). ``alpha`` fades."""
     f = np.asarray(force, float).reshape(-1, 3)
     mag = np.linalg.norm(f, axis=1)
-    size = mag * ARROW_M_PER_N if impulse is None else np.asarray(impulse) * ARROW_M_PER_NS
+    by_force = mag * ARROW_M_PER_N
+    size = by_force if impulse is None else np.where(  # NaN impulse: unknown, by the force
+        np.isnan(impulse), by_force, np.nan_to_num(impulse) * ARROW_M_PER_NS)
     length = np.clip(size, ARROW_MIN_LENGTH, ARROW_MAX_LENGTH)
     v = f / np.maximum(mag, 1e-12)[:, None] * length[:, None]
     tip = np.asarray(point, float).reshape(-1, 3) + (v if pull else 0.0)
@@ -216,6 +219,41 @@ class SplitPoser:
         return None if any(q is None for q in poses) else DisplayedPose.join(poses)
 
 
+class ArrowMemory:
+    """Force arrows for snapshots that carry only the force now (a live session): each
+    character's force while it acts (sized by the force: the impulse is known only once
+    the push ends), then held ``hold_s`` after it ends, fading. Causal: it knows only the
+    snapshots it has seen, in time order; a jump back in time or a new number of
+    characters starts it afresh."""
+
+    def __init__(self, hold_s: float = 0.5) -> None:
+        self.hold_s = hold_s
+        self._t: float | None = None
+        self.n = -1
+
+    def _reset(self, n: int) -> None:
+        self.n = n
+        self.force, self.point = np.zeros((n, 3)), np.zeros((n, 3))
+        self.impulse = np.full(n, np.nan)  # NaN: sized by the force (force_arrows)
+        self.end = np.full(n, -np.inf)  # when the last push stopped (inf: still acting)
+        self.on = np.zeros(n, bool)
+
+    def arrows(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if snap.n != self.n or self._t is None or snap.t < self._t:
+            self._reset(snap.n)
+            self._t = snap.t
+        self._t = snap.t
+        on = snap.acting()
+        if on.any():
+            self.force[on], self.point[on] = snap.force[on], snap.point[on]
+            self.end[on] = np.inf
+        self.end[self.on & ~on] = snap.t
+        self.on = on
+        after = snap.t - self.end
+        alpha = np.where(on, 1.0, np.clip(1.0 - after / self.hold_s, 0.0, 1.0))
+        return self.force, self.point, self.impulse, alpha
+
+
 class SceneBuilder:
     """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
 
@@ -227,6 +265,7 @@ class SceneBuilder:
         self.skeleton = skeleton
         self.model = CharacterModel(self.skeleton)
         self.pose_fn = pose_fn
+        self.memory = ArrowMemory()
 
     def placement(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(r, quat, joints) of the characters as drawn: the displayed pose's world joints
@@ -268,20 +307,20 @@ class SceneBuilder:
         scene.hud = hud if hud is not None else hud_blocks(snap)
         return scene
 
-    @staticmethod
-    def _add_force_arrows(scene: S.Scene, snap: Snapshot) -> None:
-        """The arrows the snapshot holds (a push held and fading), else the forces acting
-        now; each with its impact point marked."""
+    def _add_force_arrows(self, scene: S.Scene, snap: Snapshot) -> None:
+        """The arrows the snapshot holds (a recorded push, held and fading), else those of
+        :class:`ArrowMemory` (a live one: growing with its impulse, then fading); each with
+        its impact point marked."""
         if snap.arrows is not None:
             force, point, impulse, alpha = snap.arrows
-            on = alpha > 0
-            impulse, alpha = impulse[on], alpha[on]
+        elif snap.force is not None:
+            force, point, impulse, alpha = self.memory.arrows(snap)
         else:
-            force, point = snap.force, snap.point
-            on = snap.acting()
-            impulse, alpha = None, np.ones(int(on.sum()))
+            return
+        on = alpha > 0
         if not on.any():
             return
+        impulse, alpha = impulse[on], alpha[on]
         scene.add_arrows(force_arrows(point[on], force[on], impulse=impulse, alpha=alpha))
         scene.add_on_top(S.spheres(point[on], IMPACT_RADIUS,
                                    _rgba(ARROW_COLOR, alpha, int(on.sum()))))

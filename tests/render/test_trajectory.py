@@ -291,3 +291,23 @@ def test_the_reaction_sheet_starts_before_the_push_and_rows_are_characters(push_
     panel = image[22:22 + 160, :120]
     edges = np.abs(np.diff(panel, axis=1)).sum(axis=2) > 60
     assert edges.sum() > 100
+
+
+def test_live_snapshots_get_their_push_held_and_faded():
+    from render.snapshot import Snapshot
+
+    builder = SceneBuilder()
+    r, q = np.array([[0.0, 0.75, 0.0]]), np.array([[1.0, 0, 0, 0]])
+    push, none = np.array([[0.0, 0.0, -300.0]]), np.zeros((1, 3))
+    point = np.array([[0.0, 1.1, 0.1]])
+
+    def alpha(t, force):
+        scene = builder.build(Snapshot(t=t, r=r, quat=q, force=force, point=point), hud=[])
+        return float(scene.arrows[0, 20]) if len(scene.arrows) else 0.0
+
+    assert alpha(0.00, none) == 0.0
+    assert alpha(0.05, push) == alpha(0.10, push) == 1.0  # while it acts
+    assert alpha(0.20, none) == 1.0  # the first snapshot without it: the push ended now
+    faded = [alpha(t, none) for t in (0.3, 0.45, 0.6, 0.75)]
+    assert 1.0 > faded[0] > faded[1] > faded[2] > 0.0 == faded[3]
+    assert alpha(0.05, push) == 1.0  # time went back (a new session): starts afresh
