@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 from common.errors import UserError
+from interact.commands.keyframes import add_keyframes_option
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
             "answers for the test seeds; its Table 1 is printed beside the paper's, with the "
             "number of distinct motion patterns."))
     _common(i)
+    add_keyframes_option(i, help="keyframe set the characters are posed by, which the "
+                         "observer sees (FILE or a shipped set's name, e.g. cartoon; default: "
+                         "configs/keyframes/paper.toml)")
     i.add_argument("--trials", type=int, default=5, metavar="N",
                    help="trials per condition for training, and as many for testing "
                         "(default 5: 540 trials)")
@@ -62,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "|F| (W weak, S strong) and confirm with Enter; the next trial follows. Answers "
             "go to DIR/study-PARTICIPANT.csv, one row per trial, as they are given."))
     _common(s)
+    add_keyframes_option(s, help="keyframe set the characters are posed by (FILE or a "
+                         "shipped set's name; default: configs/keyframes/paper.toml)")
     s.add_argument("--trials", type=int, default=20, metavar="N", help="trials (default 20)")
     s.add_argument("--participant", default="p1", metavar="ID",
                    help="who is answering: names the CSV, study-ID.csv (default p1)")
@@ -98,8 +104,10 @@ def run_impacts(args: argparse.Namespace) -> int:
     from interact.experiment.design import load_protocol, select_conditions
     from interact.experiment.impacts import run_impacts as run
     from sim.config import load_sim_config
+    from sim.keyframes import load_keyframe_set
 
     cfg = load_sim_config(args.config)
+    kset = load_keyframe_set(args.keyframes)  # a set that does not load: refused before trials
     proto = load_protocol(args.experiment)
     conditions = select_conditions(args.conditions)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
@@ -112,7 +120,7 @@ def run_impacts(args: argparse.Namespace) -> int:
         raise UserError(f"--out {out}: exists and is not a folder")
     start = time.perf_counter()
     result = run(cfg, proto, conditions, args.trials, args.seed, workers, args.cluster,
-                 quiet=args.quiet or args.json, trees=args.trees)
+                 quiet=args.quiet or args.json, trees=args.trees, keyframes=args.keyframes)
     elapsed = time.perf_counter() - start
     written = report.write_impacts(result, out, sheet=not args.no_sheet) if out else []
     if args.json:
@@ -120,7 +128,7 @@ def run_impacts(args: argparse.Namespace) -> int:
         return 0
     print(f"interact experiment impacts: {len(result.records)} trials ({len(conditions)} "
           f"conditions x {args.trials} seeds for training, as many for testing) of "
-          f"{cfg.source} in {elapsed:.0f} s")
+          f"{cfg.source}, posed by {kset.path}, in {elapsed:.0f} s")
     print()
     for line in report.table_text(report.impacts_rows(result)):
         print(line)
@@ -145,11 +153,14 @@ def run_study(args: argparse.Namespace) -> int:
 
     if args.trials < 1:
         raise UserError(f"--trials {args.trials}: must be at least 1")
+    from sim.keyframes import load_keyframe_set
+
     cfg = load_sim_config(args.config)
     proto = load_protocol(args.experiment)
+    load_keyframe_set(args.keyframes)  # a set that does not load: refused before the trials
     seed = args.seed if args.seed is not None else time.time_ns() % 2**31
     path = run(cfg, proto, args.trials, args.participant, seed, Path(args.out),
-               parse_size(args.size))
+               parse_size(args.size), args.keyframes)
     print(f"answers in {path}")
     return 0
 

@@ -29,6 +29,7 @@ class ImpactsResult:
     scores: dict[str, obs.Score]
     patterns: list[Pattern]  # per trial, train then test
     groups: list[PatternGroup]  # indices into train + test
+    keyframes: str | None = None  # the keyframe set the observer saw (None: the shipped one)
 
     @property
     def records(self) -> list[TrialRecord]:
@@ -41,26 +42,28 @@ class ImpactsResult:
 
 def run_impacts(cfg: SimConfig, protocol: Protocol, conditions: Sequence[Condition],
                 per_split: int = 5, first_seed: int = 0, workers: int = 1,
-                cluster: str | None = None, quiet: bool = False, trees: int = obs.TREES
-                ) -> ImpactsResult:
+                cluster: str | None = None, quiet: bool = False, trees: int = obs.TREES,
+                keyframes: str | None = None) -> ImpactsResult:
     """Run ``per_split`` trials of each condition for training and as many for testing,
-    train the observer, test it, and find the motion patterns."""
+    seen through the keyframe set ``keyframes`` (default: the shipped one), train the
+    observer, test it, and find the motion patterns (by that set's animations)."""
     train_seeds, test_seeds = split_seeds(first_seed, per_split)
     grid = figure9_grid()
     batches = trial_specs(cfg, protocol, train_seeds + test_seeds, conditions, grid)
     total = sum(len(b) for b in batches)
     with Progress(total, "experiment impacts", unit="trials", quiet=quiet) as bar:
-        records = run_trials(cfg, protocol, batches, workers, cluster, on_batch=bar.update)
+        records = run_trials(cfg, protocol, batches, workers, cluster, on_batch=bar.update,
+                             keyframes=keyframes)
     train = [r for r in records if r.spec.seed in train_seeds]
     test = [r for r in records if r.spec.seed in test_seeds]
     observer = obs.Observer(seed=first_seed, jobs=workers, trees=trees)
     observer.fit(obs.features(train), [r.spec.condition for r in train])
     predicted = observer.predict(obs.features(test))
     scores = obs.score(obs.truth([r.spec.condition for r in test]), predicted)
-    names = [a.name for a in load_keyframe_set().animations]
+    names = [a.name for a in load_keyframe_set(keyframes).animations]
     everything = train + test
     patterns = [pattern_of(r.hidden.t, r.hidden.state, r.hidden.animation, r.hidden.theta,
                            r.spec.push_time, r.seen.fps, names) for r in everything]
     groups = group_patterns(patterns, [r.spec.index for r in everything])
     return ImpactsResult(cfg, protocol, tuple(conditions), train_seeds, test_seeds, train, test,
-                         predicted, scores, patterns, groups)
+                         predicted, scores, patterns, groups, keyframes)

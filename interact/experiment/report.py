@@ -25,6 +25,7 @@ from interact.experiment.design import (
 )
 from interact.experiment.observer import Score, score, truth, viewer_axes
 from interact.experiment.trials import Seen
+from sim.keyframes import resolve_set
 
 TABLE_COLUMNS = ["source", "parameter", "n", "accuracy", "mu", "sigma"]
 STUDY_COLUMNS = ["participant", "trial", "seed", "condition", "pos", "dir", "h", "force",
@@ -491,7 +492,8 @@ def impacts_markdown(result, rows: Sequence[Row], sheet: bool = True) -> list[st
         "",
         f"{len(result.records)} trials: {n_cond} conditions × {len(result.train_seeds)} seeds "
         f"for training (seeds {_span(result.train_seeds)}) and as many for testing (seeds "
-        f"{_span(result.test_seeds)}); physics {result.cfg.source}"
+        f"{_span(result.test_seeds)}); physics {result.cfg.source}, keyframes "
+        f"{resolve_set(result.keyframes)}"
         + (f", code {commit}" if commit else "") + ".",
         "",
         f"Nuisance model ({proto.source}): push at a uniform instant in "

@@ -77,7 +77,7 @@ def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Pat
             camera = Camera(azimuth=-spec.heading + math.radians(70.0),
                             elevation=math.radians(15.0))
             targets = aim_camera(camera, traj, times)
-            poser = KeyframePoser()  # stateful: shown every sample up to each frame
+            poser = KeyframePoser(rec.seen.keyframes)  # stateful: every sample up to a frame
             builder = SceneBuilder(pose_fn=poser)
             done = 0
             for j, (t, target) in enumerate(zip(times, targets, strict=True)):

@@ -76,7 +76,7 @@ class _Clip:
 
 def _clip(rec: TrialRecord) -> _Clip:
     """The trial's frames with their poses, as the renderer's keyframe poser makes them."""
-    poser = KeyframePoser()
+    poser = KeyframePoser(rec.seen.keyframes)
     h = rec.hidden
     poses = [poser(Snapshot(t=float(h.t[i]), r=h.r[i:i + 1], quat=h.quat[i:i + 1],
                             rdot=h.rdot[i:i + 1], theta=h.theta[i:i + 1],
@@ -230,8 +230,9 @@ def _next_trial_number(path: Path) -> int:
 
 
 def run_study(cfg: SimConfig, proto: Protocol, trials: int, participant: str, seed: int,
-              out: Path, size: tuple[int, int]) -> Path:
-    """Simulate ``trials`` trials, run the study in a window, return the CSV's path."""
+              out: Path, size: tuple[int, int], keyframes: str | None = None) -> Path:
+    """Simulate ``trials`` trials, run the study in a window (the characters posed by the
+    keyframe set ``keyframes``), return the CSV's path."""
     from render.window import Window, can_open
 
     if not participant or any(ch in participant for ch in '/\\:*?"<>|') or participant.strip() \
@@ -247,9 +248,10 @@ def run_study(cfg: SimConfig, proto: Protocol, trials: int, participant: str, se
         raise UserError("experiment study needs a window: no display here (set DISPLAY, "
                         "or run under xvfb-run)")
     print(f"simulating {trials} trials (seed {seed}) ...", flush=True)
-    records = run_batch(cfg, proto, study_trials(cfg, proto, trials, seed))
+    records = run_batch(cfg, proto, study_trials(cfg, proto, trials, seed), keyframes)
+    skeleton = KeyframePoser(keyframes).skeleton
     with Window(size, title=f"interact study: {participant}", keys=KEYS, help_text=HELP,
-                builder=SceneBuilder()) as win:
+                builder=SceneBuilder(skeleton=skeleton)) as win:
         study = Study(cfg, records, participant, path, win)
         period = 1.0 / FPS
         while study.frame(time.perf_counter()):

@@ -38,11 +38,14 @@ CONNECT_TIMEOUT_S = 10.0  # for a cluster's scheduler to answer
 @dataclass
 class Seen:
     """What a viewer sees of a trial: joint world positions (F, J, 3) at ``fps``, the first
-    frame at t = 0 (the character standing before the push)."""
+    frame at t = 0 (the character standing before the push), posed by the keyframe set
+    ``keyframes`` (a file or a shipped set's name, as given; None: the shipped default),
+    which the contact sheet and the study pose with too."""
 
     fps: float
     joints: np.ndarray
     joint_names: tuple[str, ...]
+    keyframes: str | None
 
 
 @dataclass
@@ -81,7 +84,8 @@ def trial_specs(cfg: SimConfig, proto: Protocol, seeds: Sequence[int],
 
 def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
               keyframes: str | None = None) -> list[TrialRecord]:
-    """Simulate the trials ``specs`` side by side in one world and record them."""
+    """Simulate the trials ``specs`` side by side in one world and record them, seen
+    through the keyframe set ``keyframes`` (default: the shipped one)."""
     watch = proto.trials
     cfg = replace(cfg, world=replace(cfg.world, spacing=watch.spacing,
                                      character_contacts=False))
@@ -142,7 +146,7 @@ def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
         rest = None if np.isnan(rested[i]) else float(rested[i] - spec.push_time)
         out.append(TrialRecord(
             spec=spec,
-            seen=Seen(watch.fps, joints[f, i].copy(), names),
+            seen=Seen(watch.fps, joints[f, i].copy(), names, keyframes),
             hidden=Hidden(t[f], r[f, i], quat[f, i], rdot[f, i], theta[f, i], state[f, i],
                           behavior[f, i], anim[f, i], force[f, i], point[f, i]),
             rest_after=rest,
@@ -152,18 +156,20 @@ def run_batch(cfg: SimConfig, proto: Protocol, specs: Sequence[TrialSpec],
 
 def run_trials(cfg: SimConfig, proto: Protocol, batches: Sequence[Sequence[TrialSpec]],
                workers: int = 1, cluster: str | None = None,
-               on_batch: Callable[[int], None] | None = None) -> list[TrialRecord]:
+               on_batch: Callable[[int], None] | None = None,
+               keyframes: str | None = None) -> list[TrialRecord]:
     """Every batch, locally in ``workers`` processes (1: this process) or on the Dask or
-    Ray cluster at ``cluster``; records sorted by (seed, condition). ``on_batch(n)`` is
-    called with each finished batch's trial count (for a progress bar)."""
+    Ray cluster at ``cluster``, seen through the keyframe set ``keyframes`` (default: the
+    shipped one); records sorted by (seed, condition). ``on_batch(n)`` is called with each
+    finished batch's trial count (for a progress bar)."""
     if workers < 1:
         raise UserError(f"--workers {workers}: must be at least 1")
     if cluster:
-        results = _on_cluster(cluster, cfg, proto, batches)
+        results = _on_cluster(cluster, cfg, proto, batches, keyframes)
     elif workers == 1 or len(batches) == 1:
-        results = (run_batch(cfg, proto, b) for b in batches)
+        results = (run_batch(cfg, proto, b, keyframes) for b in batches)
     else:
-        results = _in_processes(workers, cfg, proto, batches)
+        results = _in_processes(workers, cfg, proto, batches, keyframes)
     records: list[TrialRecord] = []
     for batch in results:
         records += batch
@@ -172,18 +178,20 @@ def run_trials(cfg: SimConfig, proto: Protocol, batches: Sequence[Sequence[Trial
     return sorted(records, key=lambda rec: (rec.spec.seed, rec.spec.index))
 
 
-def _in_processes(workers: int, cfg, proto, batches) -> Iterator[list[TrialRecord]]:
+def _in_processes(workers: int, cfg, proto, batches, keyframes
+                  ) -> Iterator[list[TrialRecord]]:
     import multiprocessing
 
     # spawn: a forked child would inherit the parent's threads (a progress bar's) mid-lock
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(workers, len(batches)), mp_context=ctx) as pool:
-        futures = [pool.submit(run_batch, cfg, proto, b) for b in batches]
+        futures = [pool.submit(run_batch, cfg, proto, b, keyframes) for b in batches]
         for fut in as_completed(futures):
             yield fut.result()
 
 
-def _on_cluster(address: str, cfg, proto, batches) -> Iterator[list[TrialRecord]]:
+def _on_cluster(address: str, cfg, proto, batches, keyframes
+                ) -> Iterator[list[TrialRecord]]:
     """Dask distributed for tcp://, tls://, inproc:// or host:port addresses; Ray for
     ray://host:port (a Ray client) or ``ray`` (the cluster RAY_ADDRESS names or this
     machine runs, else a Ray instance started here)."""
@@ -196,7 +204,7 @@ def _on_cluster(address: str, cfg, proto, batches) -> Iterator[list[TrialRecord]
         ray.init(address=None if address == "ray" else address, ignore_reinit_error=True,
                  include_dashboard=False, log_to_driver=False)
         remote = ray.remote(run_batch)
-        pending = [remote.remote(cfg, proto, b) for b in batches]
+        pending = [remote.remote(cfg, proto, b, keyframes) for b in batches]
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             yield ray.get(done[0])
@@ -212,6 +220,7 @@ def _on_cluster(address: str, cfg, proto, batches) -> Iterator[list[TrialRecord]
     except (OSError, TimeoutError) as exc:
         raise UserError(f"--cluster {address}: cannot reach the scheduler: {exc}") from None
     with client:
-        futures = [client.submit(run_batch, cfg, proto, b, pure=False) for b in batches]
+        futures = [client.submit(run_batch, cfg, proto, b, keyframes, pure=False)
+                   for b in batches]
         for fut in dask_completed(futures):
             yield fut.result()

@@ -106,6 +106,7 @@ def test_report_merges_participants_beside_the_observer_and_the_paper(impacts_ru
      "--workers 0: must be at least 1"),
     (["impacts", "--conditions", "h=2"], "no Figure 9 condition matches"),
     (["impacts", "--experiment", "/nonexistent.toml"], "nonexistent.toml"),
+    (["impacts", "--keyframes", "nope"], "nope: no such keyframe set file"),
     (["report", "/nonexistent-dir"], "/nonexistent-dir: no such file or folder"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message, capsys):
