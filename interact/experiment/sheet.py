@@ -1,7 +1,8 @@
 """The contact sheet of motion patterns: one representative trial per pattern, a few frames
 each (the push, just after, the largest lean, the end), labelled with the pattern and the
-trial's condition. Drawn by the project's renderer with its keyframe poser, from the trial's
-recorded rigid-body states, so a still is what a viewer of the trial saw."""
+trial's condition. Drawn by the project's renderer with its keyframe poser (the trial's set),
+from the trial's recorded rigid-body states and push, through ``render.trajectory.posed`` as
+every other still and export: a still is what a viewer of the trial saw."""
 
 from __future__ import annotations
 
@@ -36,16 +37,16 @@ def key_frame_times(rec: TrialRecord) -> np.ndarray:
 
 
 def trajectory(rec: TrialRecord):
-    """The trial as a one-character :class:`render.trajectory.Trajectory` (no force
-    arrow: a viewer of the experiment does not see the push either)."""
+    """The trial as a one-character :class:`render.trajectory.Trajectory`, with its push
+    (the display layers flinch at it; the sheet draws no arrow: a viewer of the experiment
+    does not see the push either)."""
     from render.trajectory import Trajectory
 
     h = rec.hidden
-    zeros = np.zeros((len(h.t), 1, 3))
     states = np.array([[STATE_NAMES[s]] for s in h.state], dtype=object)
     behaviors = np.array([[BEHAVIOR_NAMES[b]] for b in h.behavior], dtype=object)
     return Trajectory(h.t, np.arange(1), h.r[:, None], h.quat[:, None], h.rdot[:, None],
-                      h.theta[:, None], zeros, zeros, states, behaviors,
+                      h.theta[:, None], h.force[:, None], h.point[:, None], states, behaviors,
                       source=f"seed {rec.spec.seed} {rec.spec.condition.label}")
 
 
@@ -56,7 +57,7 @@ def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Pat
     from render.camera import Camera
     from render.offscreen import Offscreen
     from render.snapshot import KeyframePoser, SceneBuilder
-    from render.trajectory import aim_camera
+    from render.trajectory import aim_camera, posed
 
     rows = math.ceil(len(groups) / PER_ROW)
     cell_w, cell_h = FRAMES * TILE[0], TILE[1] + HEADER
@@ -77,18 +78,17 @@ def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Pat
             camera = Camera(azimuth=-spec.heading + math.radians(70.0),
                             elevation=math.radians(15.0))
             targets = aim_camera(camera, traj, times)
-            poser = KeyframePoser(rec.seen.keyframes)  # stateful: every sample up to a frame
-            builder = SceneBuilder(pose_fn=poser)
-            done = 0
-            for j, (t, target) in enumerate(zip(times, targets, strict=True)):
-                while done < len(traj.t) and traj.t[done] < t:
-                    poser(traj.snapshot(float(traj.t[done])))
-                    done += 1
+            poser = KeyframePoser(rec.seen.keyframes)
+            builder = SceneBuilder(skeleton=poser.skeleton)
+            for j, (snap, target) in enumerate(zip(posed(traj, times, poser), targets,
+                                                   strict=True)):
                 camera.target = target
-                image = off.render(builder.build(traj.snapshot(float(t)), hud=[]), camera)
+                snap.force = snap.point = snap.arrows = None  # the push is not shown
+                image = off.render(builder.build(snap, hud=[]), camera)
                 tile = Image.fromarray(image)
-                ImageDraw.Draw(tile).text((4, TILE[1] - 14), f"{t - spec.push_time:+.1f} s",
-                                          fill=TEXT, font=font)
+                ImageDraw.Draw(tile).text((4, TILE[1] - 14),
+                                          f"{snap.t - spec.push_time:+.1f} s", fill=TEXT,
+                                          font=font)
                 sheet.paste(tile, (x0 + j * TILE[0], y0 + HEADER))
     out = Path(out)
     sheet.save(out)
