@@ -52,6 +52,7 @@ class LastPush:
     def __init__(self, n_characters: int, n_routes: int, dt: float) -> None:
         self.n = n_characters
         self.n_routes = n_routes
+        self.dt = dt
         self.max_ticks = max(1, round(MAX_PUSH_S / dt))
         self.saved: WorldState | None = None
         self.t0 = 0.0  # simulated time the push began
@@ -116,4 +117,4 @@ class LastPush:
         force[w.ids], point[w.ids], torque[w.ids] = w.force, w.point, w.torque
         return Applied(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
                        route_active=np.zeros(r, bool), route_character=np.zeros(r, np.int64),
-                       force=force, point=point, torque=torque)
+                       force=force, point=point, torque=torque, dt=self.dt)

@@ -2,11 +2,14 @@
 
 Every device of a session has a :class:`Route` (from its ``--device URL#...`` fragment or a
 ``[[device]]`` table of the session config). Each loop tick the router takes, per device,
-the newest *valid* sample that arrived (invalid ones are counted, never applied), holds it
-until the next one (sample-and-hold, for at most ``hold_s`` of loop time), turns it into a
-world-frame force at a world point on the character's body, and hands the per-character
-totals to :meth:`sim.world.World.set_external_force` (plus the residual couple, when several
-devices push one character, to :meth:`~sim.world.World.set_external_torque`).
+every *valid* sample that arrived (invalid ones are counted, never applied); each acts from
+its arrival until the next valid one (sample-and-hold, for at most ``hold_s``), so that a
+route is a force signal whose impulse (force x time) the router integrates into the world's
+steps: a step gets the impulse of the signal up to its end, as a world-frame force (impulse
+/ dt) at a world point on the character's body. Dropped or late ticks lose nothing: the
+next step gets their impulse (:class:`Router`). The per-character totals go to
+:meth:`sim.world.World.set_external_force` (plus the residual couple, when several pushes
+act on one character, to :meth:`~sim.world.World.set_external_torque`).
 
 What a force sample may say about itself, in ``extras`` (the contract for ``mouse://`` and
 any other device that knows where it pushes; see interact/README.md):
@@ -161,8 +164,9 @@ def split_fragment(url: str) -> tuple[str, dict[str, str]]:
 
 @dataclass
 class Applied:
-    """What the router applied in one tick (world frame). Per route: force, point, whether
-    it acted; per character: the totals handed to the world."""
+    """What the router applied in one tick (world frame). Per route: the force that carries
+    its impulse this tick (impulse / dt), its point, whether it acted; per character: the
+    totals handed to the world. ``dt`` is the step the forces act for."""
 
     route_force: np.ndarray  # (R, 3)
     route_point: np.ndarray  # (R, 3)
@@ -171,24 +175,75 @@ class Applied:
     force: np.ndarray  # (N, 3)
     point: np.ndarray  # (N, 3)
     torque: np.ndarray  # (N, 3) residual couple + applied sensor torques
+    dt: float = 0.0
+
+    @property
+    def route_impulse(self) -> np.ndarray:
+        """(R, 3) N s: what each route gave the world this tick."""
+        return self.route_force * self.dt
+
+    @property
+    def impulse(self) -> np.ndarray:
+        """(N, 3) N s: what each character received this tick."""
+        return self.force * self.dt
 
 
 @dataclass
 class RouteCounters:
-    applied: int = 0  # samples that became the held force
+    applied: int = 0  # valid samples integrated into the world's impulse
     invalid: int = 0  # invalid samples seen (never applied)
     rejected: int = 0  # valid samples that named no character of this world
-    nonfinite: int = 0  # ticks a computed force or point was not finite (dropped)
+    nonfinite: int = 0  # samples or ticks whose force or point was not finite (dropped)
     expired: int = 0  # holds that ran out (no valid sample for hold_s)
 
 
+@dataclass(eq=False)
+class _Held:
+    """A route's sample, resolved: what acts, in which frame, where, from when until when."""
+
+    force: np.ndarray  # (3,) in ``frame``
+    torque: np.ndarray  # (3,)
+    frame: int
+    point: np.ndarray  # (3,) S_r; replaced once ``pending`` (a world point) is attached
+    pending: np.ndarray | None
+    char: int
+    impact: int  # mock impact index, -1 none
+    t_ns: int  # when it began (its arrival, on the loop clock)
+    until_ns: float  # when its hold runs out (inf: never)
+    frozen: np.ndarray | None = None  # (2, 3) heading frame of an impact, frozen at its start
+
+    def key(self) -> tuple:
+        """Samples with equal keys act alike: their impulses add before the frame change."""
+        where = ("w", id(self)) if self.pending is not None else tuple(self.point.tolist())
+        return self.frame, self.char, self.impact, where
+
+    def acting_ns(self, a: int, b: int) -> int:
+        """How long of [a, b) it acts (signed: negative when b < a)."""
+        lo, hi = self.t_ns, self.until_ns
+        return int(min(max(b, lo), hi) - min(max(a, lo), hi))
+
+
 class Router:
-    """Sample-and-hold from R force routes to N characters; vectorised where it matters."""
+    """Each route's samples as a force signal, integrated into the world's steps.
+
+    A valid sample acts from its arrival until the next valid one (sample-and-hold, for at
+    most ``hold_s``), so a route is a piecewise-constant force over the loop's clock, and
+    each step gets that signal's impulse: the router integrates it up to the end of the
+    step (the newest sample, held, for one ``dt`` past the later of the previous step's end
+    and that sample) and hands the world impulse / dt. A backlog (the loop was late, ticks
+    were dropped) is therefore consumed in the next tick, all of its impulse, and a sample
+    that arrives after the step that covered its time was integrated with the one before it
+    gets that difference back in the next step: the world receives the device's impulse
+    whatever the loop's timing. Everything is in integer ns of sample times and ticks, so a
+    replay that feeds the same samples to the same ticks integrates the same bits.
+    """
 
     def __init__(self, ch: CharacterConfig, n_characters: int, routes: Sequence[Route],
-                 default_frames: Sequence[str]) -> None:
+                 default_frames: Sequence[str], dt: float) -> None:
         self.ch = ch
         self.n = n_characters
+        self.dt = dt
+        self.dt_ns = round(dt * 1e9)
         self.routes = list(routes)
         r = len(self.routes)
         self.route_char = np.array([x.character for x in self.routes], dtype=np.int64)
@@ -201,22 +256,22 @@ class Router:
         self.route_point = np.array(points).reshape(r, 3)
         self.route_frame = np.array([FRAMES.index(x.frame or f) for x, f in
                                      zip(self.routes, default_frames, strict=True)], np.int64)
-        self.hold_s = np.array([x.hold_s for x in self.routes], float)
+        self.hold_ns = [x.hold_s * 1e9 if x.hold_s > 0 else math.inf for x in self.routes]
         self.use_torque = np.array([x.torque for x in self.routes], bool)
-        # the held sample of each route
-        self.active = np.zeros(r, bool)
-        self.force = np.zeros((r, 3))
-        self.torque = np.zeros((r, 3))
-        self.point_body = np.zeros((r, 3))
-        self.frame = np.zeros(r, np.int64)
-        self.char = np.zeros(r, np.int64)
-        self.t_valid = np.full(r, -np.inf)
-        self.impact = np.full(r, -1, np.int64)  # mock impact index held, -1 none
-        self.frozen = np.zeros((r, 2, 3))  # heading frame frozen at an impact's start
-        self._pending_world_point: dict[int, np.ndarray] = {}
+        self.held: list[_Held | None] = [None] * r
+        self.char = self.route_char.copy()  # the character each route pushes now
+        self._tau = [0] * r  # ns: each route's signal is integrated up to here
+        self._step_end = [0] * r  # ns: where the last step's integration ended
+        # this tick's impulse per route: key -> [held, sum of force * ns, of torque * ns]
+        self._acc: list[dict[tuple, list]] = [{} for _ in range(r)]
         self._geometry: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
+
+    @property
+    def active(self) -> np.ndarray:
+        """(R,) whether each route holds a sample."""
+        return np.array([h is not None for h in self.held], bool)
 
     def world_replaced(self) -> None:
         """The world was rebuilt (a reset): none of the forces handed to the old one are in
@@ -224,36 +279,52 @@ class Router:
         self._world_loaded = False
 
     # -- input ----------------------------------------------------------------------------
-    def consume(self, i: int, samples: Sequence[Any], t: float) -> None:
-        """Take route ``i``'s samples of this tick; the newest valid one is held from ``t``."""
+    def consume(self, i: int, samples: Sequence[Any]) -> None:
+        """Take route ``i``'s samples of this tick (oldest first): each valid one ends the
+        one before it, whose impulse up to then is kept for this tick's step."""
         c = self.counters[i]
-        newest = None
-        for s in reversed(samples):
-            if s.valid:
-                newest = s
-                break
-        c.invalid += sum(1 for s in samples if not s.valid)
-        if newest is not None:
-            self._take(i, newest, t)
+        for s in samples:
+            if not s.valid:
+                c.invalid += 1
+                continue
+            old = self.held[i]
+            t = int(s.t_arrival_ns)
+            if old is not None:
+                t = max(t, old.t_ns)  # arrival stamps never run backwards for a route
+            new = self._resolve(i, s, t, old)
+            if new is None:
+                continue
+            if old is not None:
+                self._integrate(i, old, self._tau[i], t)
+            self._tau[i] = t
+            self.held[i] = new
+            self.char[i] = new.char
+            c.applied += 1
 
     def release(self, i: int) -> None:
-        """Drop route ``i``'s held force now (its device disconnected)."""
-        self.active[i] = False
-        self.impact[i] = -1
-        self._pending_world_point.pop(i, None)
+        """Drop route ``i``'s held force now (its device disconnected); what it gave up to
+        now still reaches the next step."""
+        self.held[i] = None
 
-    def _take(self, i: int, s: Any, t: float) -> None:
+    def skip(self) -> None:
+        """A tick whose world does not step (paused): the signals run on, unapplied."""
+        for i in range(len(self.routes)):
+            self._advance(i)
+            self._acc[i].clear()
+
+    def _resolve(self, i: int, s: Any, t: int, old: _Held | None) -> _Held | None:
+        """What sample ``s`` asks for, or None (rejected or not finite: counted)."""
         ex = s.extras
         c = self.counters[i]
-        char = ex.get("character", self.route_char[i])
+        char = ex.get("character", int(self.route_char[i]))
         if isinstance(char, bool) or not isinstance(char, int | np.integer) \
                 or not 0 <= char < self.n:
             c.rejected += 1
-            return
+            return None
         force = np.asarray(s.force, float)
-        frame = self.route_frame[i]
+        frame = int(self.route_frame[i])
         point = self.route_point[i]
-        self._pending_world_point.pop(i, None)
+        pending = None
         impact = -1
         if "impact" in ex and "dir_deg" in ex:
             impact = int(ex["impact"])
@@ -266,30 +337,55 @@ class Router:
                 profile = 1.0
             force = (mag * profile) * direction
             frame = HEADING
-            if impact != self.impact[i] or char != self.char[i]:
-                self.frozen[i, 0, 0] = np.nan  # freeze the heading at the next apply
         else:
             if "frame" in ex:
                 if ex["frame"] not in FRAMES:
                     c.rejected += 1
-                    return
+                    return None
                 frame = FRAMES.index(ex["frame"])
             if "point_body" in ex:
                 point = np.asarray(ex["point_body"], float).reshape(3)
             elif "point_world" in ex:
-                self._pending_world_point[i] = np.asarray(ex["point_world"], float).reshape(3)
+                pending = np.asarray(ex["point_world"], float).reshape(3)
             elif "h" in ex:
                 point = surface_point(self.ch, float(ex["h"]),
                                       math.radians(float(ex.get("pos_deg", 0.0))))[0]
-        self.force[i] = force
-        self.torque[i] = np.asarray(getattr(s, "torque", np.zeros(3)), float)
-        self.point_body[i] = point
-        self.frame[i] = frame
-        self.char[i] = char
-        self.impact[i] = impact
-        self.t_valid[i] = t
-        self.active[i] = True
-        c.applied += 1
+        torque = np.asarray(getattr(s, "torque", np.zeros(3)), float)
+        if not (np.isfinite(force).all() and np.isfinite(torque).all()
+                and np.isfinite(point).all() and (pending is None or np.isfinite(pending).all())):
+            c.nonfinite += 1
+            return None
+        frozen = None
+        if impact >= 0 and old is not None and old.impact == impact and old.char == char:
+            frozen = old.frozen  # the same impact goes on in the heading it started in
+        return _Held(force, torque, frame, point, pending, int(char), impact, t,
+                     t + self.hold_ns[i], frozen)
+
+    def _integrate(self, i: int, h: _Held, a: int, b: int) -> None:
+        """Add what ``h`` gives over [a, b) (signed) to route ``i``'s impulse of this tick."""
+        ns = h.acting_ns(a, b)
+        if ns == 0:
+            return
+        acc = self._acc[i]
+        k = h.key()
+        got = acc.get(k)
+        if got is None:
+            acc[k] = [h, h.force * ns, h.torque * ns]
+        else:
+            got[1] = got[1] + h.force * ns
+            got[2] = got[2] + h.torque * ns
+
+    def _advance(self, i: int) -> None:
+        """Integrate the held sample to the end of this step; let go of an expired one."""
+        h = self.held[i]
+        if h is None:
+            return
+        end = max(self._step_end[i], self._tau[i]) + self.dt_ns
+        self._integrate(i, h, self._tau[i], end)
+        self._tau[i] = self._step_end[i] = end
+        if end >= h.until_ns:
+            self.counters[i].expired += 1
+            self.held[i] = None
 
     def _impact_geometry(self, ex: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         key = (float(ex["h"]), float(ex["pos_deg"]), float(ex["dir_deg"]))
@@ -300,92 +396,106 @@ class Router:
         return self._geometry[key]
 
     # -- output ---------------------------------------------------------------------------
-    def apply(self, world: Any, state: CharacterState, t: float) -> Applied | None:
-        """Hand this tick's forces to ``world``; None when nothing acts (and nothing did)."""
-        hold = self.hold_s
-        expired = self.active & (hold > 0) & (t - self.t_valid > hold + 1e-12)
-        for i in np.flatnonzero(expired):
-            self.counters[i].expired += 1
-            self.release(int(i))
-        act = np.flatnonzero(self.active & self.force.any(axis=1)
-                             | self.active & self.use_torque & self.torque.any(axis=1))
-        if len(act) == 0:
+    def apply(self, world: Any, state: CharacterState) -> Applied | None:
+        """Hand this step its forces (each route's impulse / dt) on ``world``; None when
+        nothing acts (and nothing did)."""
+        r = len(self.routes)
+        pieces: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for i in range(r):
+            self._advance(i)
+            acc = self._acc[i]
+            if not acc:
+                continue
+            for h, f_ns, tq_ns in acc.values():
+                piece = self._world_piece(i, h, f_ns / self.dt_ns, tq_ns / self.dt_ns, state)
+                if piece is not None:
+                    pieces.append(piece)
+            acc.clear()
+        if not pieces:
             if self._world_loaded:
                 world.clear_external_forces()
                 self._world_loaded = False
                 return self._empty()
             return None
-        r = len(self.routes)
-        f_w = np.zeros((r, 3))
-        p_w = np.zeros((r, 3))
-        tq_w = np.zeros((r, 3))
-        ok = np.zeros(r, bool)
-        for i in act.tolist():
-            ci = self.char[i]
-            rot = state.rot[ci]
-            pending = self._pending_world_point.pop(i, None)
-            if pending is not None:  # attach the world point to the body where it is now
-                self.point_body[i] = rot.T @ (pending - state.r[ci])
-            f = self.force[i]
-            if self.frame[i] == BODY:
-                f = rot @ f
-                tq = rot @ self.torque[i]
-            elif self.frame[i] == HEADING:
-                if self.impact[i] >= 0:
-                    if np.isnan(self.frozen[i, 0, 0]):
-                        exc, ezc = heading_frame(heading_angle(state.quat[ci:ci + 1]))
-                        self.frozen[i] = exc[0], ezc[0]
-                    exc, ezc = self.frozen[i]
-                else:
-                    e = heading_frame(heading_angle(state.quat[ci:ci + 1]))
-                    exc, ezc = e[0][0], e[1][0]
-                f_xz = f[0] * exc + f[2] * ezc
-                f = f_xz + np.array([0.0, f[1], 0.0]) if f[1] else f_xz
-                t0 = self.torque[i]
-                tq = t0[0] * exc + t0[2] * ezc + np.array([0.0, t0[1], 0.0])
-            else:
-                tq = self.torque[i]
-            p = state.r[ci] + rot @ self.point_body[i]
-            if not (np.isfinite(f).all() and np.isfinite(p).all() and np.isfinite(tq).all()):
-                self.counters[i].nonfinite += 1
-                continue
-            f_w[i], p_w[i], ok[i] = f, p, True
-            if self.use_torque[i]:
-                tq_w[i] = tq
-        return self._load(world, state, f_w, p_w, tq_w, ok)
+        return self._load(world, state, pieces)
 
-    def _load(self, world: Any, state: CharacterState, f_w: np.ndarray, p_w: np.ndarray,
-              tq_w: np.ndarray, ok: np.ndarray) -> Applied:
-        n = self.n
-        idx = np.flatnonzero(ok)
-        chars = self.char[idx]
+    def _world_piece(self, i: int, h: _Held, f: np.ndarray, t0: np.ndarray,
+                     state: CharacterState) -> tuple | None:
+        """(route, character, force, point, torque) in the world, or None (not finite,
+        or nothing acting)."""
+        if not (f.any() or (self.use_torque[i] and t0.any())):
+            return None
+        ci = h.char
+        rot = state.rot[ci]
+        if h.pending is not None:  # attach the world point to the body where it is now
+            h.point = rot.T @ (h.pending - state.r[ci])
+            h.pending = None
+        if h.frame == BODY:
+            f = rot @ f
+            tq = rot @ t0
+        elif h.frame == HEADING:
+            if h.impact >= 0:
+                if h.frozen is None:
+                    exc, ezc = heading_frame(heading_angle(state.quat[ci:ci + 1]))
+                    h.frozen = np.array([exc[0], ezc[0]])
+                exc, ezc = h.frozen
+            else:
+                e = heading_frame(heading_angle(state.quat[ci:ci + 1]))
+                exc, ezc = e[0][0], e[1][0]
+            f_xz = f[0] * exc + f[2] * ezc
+            f = f_xz + np.array([0.0, f[1], 0.0]) if f[1] else f_xz
+            tq = t0[0] * exc + t0[2] * ezc + np.array([0.0, t0[1], 0.0])
+        else:
+            tq = t0
+        p = state.r[ci] + rot @ h.point
+        if not (np.isfinite(f).all() and np.isfinite(p).all() and np.isfinite(tq).all()):
+            self.counters[i].nonfinite += 1
+            return None
+        return i, ci, f, p, (tq if self.use_torque[i] else np.zeros(3))
+
+    def _load(self, world: Any, state: CharacterState, pieces: list[tuple]) -> Applied:
+        """Sum the pieces per route (for the record) and per character (for the world): the
+        resultant at one point, and the couple that keeps the torque about the centre of
+        mass exact when pieces act at different points."""
+        n, r = self.n, len(self.routes)
+        route_f, route_p = np.zeros((r, 3)), np.zeros((r, 3))
+        ok = np.zeros(r, bool)
+        for i, _, f, p, _ in pieces:
+            route_f[i] = route_f[i] + f if ok[i] else f
+            route_p[i] = p
+            ok[i] = True
+        chars = np.array([pc[1] for pc in pieces], np.int64)
+        f_w = np.array([pc[2] for pc in pieces])
+        p_w = np.array([pc[3] for pc in pieces])
+        tq_w = np.array([pc[4] for pc in pieces])
         force = np.zeros((n, 3))
         point = np.zeros((n, 3))
         torque = np.zeros((n, 3))
-        np.add.at(force, chars, f_w[idx])
-        np.add.at(torque, chars, tq_w[idx])
+        np.add.at(force, chars, f_w)
+        np.add.at(torque, chars, tq_w)
         counts = np.bincount(chars, minlength=n)
         single = counts == 1
-        point[chars[single[chars]]] = p_w[idx[single[chars]]]
+        point[chars[single[chars]]] = p_w[single[chars]]
         for c in np.flatnonzero(counts > 1).tolist():
             # several pushes on one character: the resultant at the magnitude-weighted mean
             # point, and the couple that makes the total torque about the centre exact
-            mine = idx[chars == c]
+            mine = chars == c
             w = np.linalg.norm(f_w[mine], axis=1)
             point[c] = (w @ p_w[mine]) / w.sum() if w.sum() > 0 else p_w[mine].mean(axis=0)
-            r = state.r[c]
-            torque[c] += (np.cross(p_w[mine] - r, f_w[mine]).sum(axis=0)
-                          - np.cross(point[c] - r, force[c]))
+            rc = state.r[c]
+            torque[c] += (np.cross(p_w[mine] - rc, f_w[mine]).sum(axis=0)
+                          - np.cross(point[c] - rc, force[c]))
         ids = np.arange(n)
         world.set_external_force(ids, force, point)
         world.set_external_torque(ids, torque)
         self._world_loaded = True
-        return Applied(route_force=f_w, route_point=p_w, route_active=ok,
+        return Applied(route_force=route_f, route_point=route_p, route_active=ok,
                        route_character=self.char.copy(), force=force, point=point,
-                       torque=torque)
+                       torque=torque, dt=self.dt)
 
     def _empty(self) -> Applied:
         r, n = len(self.routes), self.n
         return Applied(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
                        route_active=np.zeros(r, bool), route_character=self.char.copy(),
-                       force=np.zeros((n, 3)), point=np.zeros((n, 3)), torque=np.zeros((n, 3)))
+                       force=np.zeros((n, 3)), point=np.zeros((n, 3)), torque=np.zeros((n, 3)),
+                       dt=self.dt)

@@ -69,7 +69,7 @@ class DeviceSlot:
     on: bool  # an armed device is off until its command
     handle: int | None = None  # index among the coupled devices (its proxy); None: routed
     down_since: float | None = None  # loop time (s) of a disconnect not yet reconnected
-    not_recorded: int = 0  # samples beyond max_samples_per_tick, counted instead
+    not_recorded: int = 0  # samples beyond max_samples_per_tick: counted, not applied
     rate_count: int = 0  # samples since the last status
     rate_hz: float = 0.0  # over the last status interval
 
@@ -175,7 +175,8 @@ class Session:
             self._setup_coupling()
             self.world = self._new_world()
             self.router = Router(opts.sim.character, opts.n_characters,
-                                 [e.route for e in opts.devices], self._default_frames())
+                                 [e.route for e in opts.devices], self._default_frames(),
+                                 self.dt)
         except BaseException:
             self._close_devices()
             self._leave_realtime()
@@ -415,19 +416,21 @@ class Session:
     def _tick(self, t_loop_ns: int, state_every: int) -> None:
         """Devices, then commands, then (unless paused) the world."""
         tick = self.tick
-        t_route = tick * self.dt  # the router's time: ticks, so replays hold identically
         if self.clock.simulated:
             self.clock.set_ns(tick * self.dt_ns)
-        self._poll_devices(tick, t_loop_ns, t_route)
+        self._poll_devices(tick, t_loop_ns)
         self._run_commands(tick, t_loop_ns)
-        if not self.paused:
-            self._step_world(tick, t_loop_ns, t_route, state_every)
+        if self.paused:
+            self.router.skip()  # a frozen world takes no impulse
+        else:
+            self._step_world(tick, t_loop_ns, state_every)
 
-    def _poll_devices(self, tick: int, t_loop_ns: int, t_route: float) -> None:
+    def _poll_devices(self, tick: int, t_loop_ns: int) -> None:
         """Take what every device delivered: record it, hand forces to the router and
         handle samples to the haptic link, report connection events."""
         t_loop = t_loop_ns * 1e-9
         rec = self.recorder
+        cap = self.opts.rec.max_samples_per_tick
         for i, slot in enumerate(self.slots):
             dev = slot.dev
             if dev is None or not (slot.on or dev.is_open):
@@ -442,10 +445,13 @@ class Session:
                 continue
             if batch:
                 slot.rate_count += len(batch)
+                if len(batch) > cap:  # the newest: what is applied is what is recorded
+                    slot.not_recorded += len(batch) - cap
+                    batch = batch[-cap:]
                 if rec is not None:
                     self._record_samples(i, batch, tick, t_loop, t_loop_ns)
                 if slot.handle is None and slot.on:
-                    self.router.consume(i, batch, t_route)
+                    self.router.consume(i, batch)
             for ev in dev.poll_events():
                 self._device_event(i, ev.kind, ev.message, t_loop_ns, ev.t_ns)
             if slot.handle is not None:  # up as the loop saw it (events consumed): replays agree
@@ -458,13 +464,13 @@ class Session:
         while self._commands_at and self._commands_at[0][0] <= tick:
             self._command(self._commands_at.pop(0)[1], t_loop_ns)
 
-    def _step_world(self, tick: int, t_loop_ns: int, t_route: float, state_every: int) -> None:
+    def _step_world(self, tick: int, t_loop_ns: int, state_every: int) -> None:
         """Apply the routed forces and the proxies' couplings, step the world once, send the
         handles their forces, record what acted and (at its rate) the state."""
         t_loop = t_loop_ns * 1e-9
         rec = self.recorder
         world = self.world
-        applied = self.last_push.step(world, self.router.apply(world, world.state(), t_route))
+        applied = self.last_push.step(world, self.router.apply(world, world.state()))
         haptics = self.haptics
         forces = haptics.apply() if haptics is not None else None
         world.step()
@@ -531,22 +537,13 @@ class Session:
 
     def _record_samples(self, i: int, batch: list[Sample], tick: int, t_loop: float,
                         t_loop_ns: int) -> None:
-        """Write up to ``max_samples_per_tick`` of the newest samples, always including the
-        one the router holds (the newest valid), so that replay applies the same force."""
+        """Write the samples the loop took (replay feeds them to the same tick)."""
         rec = self.recorder
         assert rec is not None
-        cap = self.opts.rec.max_samples_per_tick
-        keep = batch
-        if len(batch) > cap:
-            keep = batch[-cap:]
-            newest_valid = next((s for s in reversed(batch) if s.valid), None)
-            if newest_valid is not None and newest_valid not in keep:
-                keep = [newest_valid] + batch[-(cap - 1):]
-            self.slots[i].not_recorded += len(batch) - len(keep)
         topic = channels.samples.CHANNEL.topic_of(i)
         t0 = self.t0_ns
         message = channels.samples.message
-        for s in keep:
+        for s in batch:
             rec.write(topic, t_loop_ns, message(s, tick, t_loop, t0), s.t_arrival_ns - t0)
 
     # -- events and commands ----------------------------------------------------------------

@@ -43,8 +43,8 @@ class RecordSettings:
                                        "/characters/plot messages per simulated second")
     flush_ms: float = setting(50.0, min=1.0, max=10_000.0, unit="ms",
                               doc="chunk length: what SIGKILL can lose at most")
-    max_samples_per_tick: int = setting(50, min=1, doc="per device; beyond it samples are "
-                                                       "counted, not written")
+    max_samples_per_tick: int = setting(1000, min=1, doc="per device and tick: the newest are "
+                                                         "applied and written, the rest counted")
 
 
 @dataclass(frozen=True)

@@ -55,9 +55,17 @@ def test_the_old_recording_replays_identically(tmp_path):
                                max_ticks=plan.ticks, record=str(again),
                                commands_at=plan.commands_at))
     a, b = read_recording(OLD), read_recording(again)
-    for topic in ("/characters/state", "/forces/applied", "/forces/feedback",
-                  "/devices/0/samples", "/devices/1/samples"):
+    for topic in ("/characters/state", "/forces/feedback", "/devices/0/samples",
+                  "/devices/1/samples"):
         assert a.topic(topic) == b.topic(topic), topic
+    # /forces/applied now also says the impulse of each entry (force x dt): the rest is as
+    # recorded, the samples sitting on the ticks' grid (the impulse of a 250 Hz device held
+    # over each 1 ms step is its force's)
+    new = b.topic("/forces/applied")
+    for m in new:
+        for e in m["routes"] + m["characters"]:
+            assert e.pop("impulse") == [x * 0.001 for x in e["force"]]
+    assert a.topic("/forces/applied") == new
     assert events.commands(b.topic("/session/events")) == plan.commands_at
     assert validate_recording(again)["/forces/feedback"] == 1141
 

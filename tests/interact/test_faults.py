@@ -14,8 +14,9 @@ import time
 import numpy as np
 
 from interact.recorder import read_recording
-from interact.session import Session
-from interact.session_config import DeviceEntry, SessionOptions
+from interact.replay import plan_from_mcap
+from interact.session import Session, run_session
+from interact.session_config import DeviceEntry, RecordSettings, SessionOptions
 from tests.interact.channel_checks import validate_recording
 
 
@@ -73,25 +74,22 @@ def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
     assert np.count_nonzero(ticks < gone["tick"]) > 300
     assert np.count_nonzero(ticks > back["tick"]) > 300
     assert not np.any((ticks > gone["tick"]) & (ticks < back["tick"]))  # the gap is empty
-    # the forces reach the world: each applied force is the newest valid sample's, held
-    last: dict[int, list[float]] = {}
-    for s in samples:
-        if s["valid"]:
-            last[s["tick"]] = s["force"]
-    checked = 0
-    held = None
-    applied = {m["tick"]: m for m in r.topic("/forces/applied")}
-    for tick in range(max(applied) + 1):
-        held = last.get(tick, held)
-        if tick in applied and held is not None:
-            routes = applied[tick]["routes"]
-            if gone["tick"] <= tick < back["tick"]:
-                assert routes == []  # released while the sensor is gone
-            elif routes:
-                assert routes[0]["force"] == held
-                checked += 1
-    assert checked > 2000
-    assert np.abs(np.array(list(last.values()))[:, 2]).max() > 5  # Fz ~ 10 N: a real signal
+    # the forces reach the world: while the sensor is there, the impulse of its samples
+    # (each held until the next) is what the world got; none while it is gone
+    applied = r.topic("/forces/applied")
+    assert all(m["routes"] == [] for m in applied if gone["tick"] <= m["tick"] < back["tick"])
+    for lo, hi in ((0, gone["tick"]), (back["tick"], max(ticks) - 1)):
+        mine = [s for s in samples if s["valid"] and lo <= s["tick"] < hi]
+        t = np.array([s["t_arrival_ns"] for s in mine]) * 1e-9
+        fz = np.array([s["force"][2] for s in mine])
+        device = float((fz[:-1] * np.diff(t)).sum())
+        world = sum(e["impulse"][2] for m in applied if lo <= m["tick"] < hi
+                    for e in m["routes"])
+        # the last sample is held on until the loop hears of the loss (at most hold_s)
+        assert -0.02 * abs(device) <= (world - device) * np.sign(device) \
+            <= 0.02 * abs(device) + abs(fz[-1]) * 0.25
+    last = [s["force"] for s in samples if s["valid"]]
+    assert np.abs(np.array(last)[:, 2]).max() > 5  # Fz ~ 10 N: a real signal
 
 
 def test_flooding_device_is_bounded_and_counted(cfg):
@@ -114,22 +112,25 @@ def test_flooding_device_is_bounded_and_counted(cfg):
     assert result.ticks + result.loop["dropped"] > 1450  # the loop kept its schedule
 
 
-def test_flood_recording_keeps_the_applied_sample(tmp_path, cfg):
-    """More samples per tick than ``max_samples_per_tick``: the extra are counted as not
-    recorded, but the one the router applied is always written (so replay holds it too)."""
+def test_flood_recording_keeps_what_was_applied(tmp_path, cfg):
+    """More samples per tick than ``max_samples_per_tick``: the newest are applied and
+    written, the rest are counted; so the recording still replays to its own forces."""
     rec = tmp_path / "flood.mcap"
     opts = SessionOptions(sim=cfg, clock="sim", speed=None, duration=0.2, record=str(rec),
-                          devices=[DeviceEntry("mock://sine?rate=100000&amplitude=0,0,50")])
+                          devices=[DeviceEntry("mock://sine?rate=100000&amplitude=0,0,50")],
+                          rec=RecordSettings(max_samples_per_tick=50))
     result = Session(opts).run()
     assert result.devices[0]["not_recorded"] > 0
     per_tick: dict[int, list] = {}
     for s in read_recording(rec).topic("/devices/0/samples"):
         per_tick.setdefault(s["tick"], []).append(s)
     assert max(len(v) for v in per_tick.values()) == 50
-    applied = {m["tick"]: m["routes"][0]["force"] for m in
-               read_recording(rec).topic("/forces/applied") if m["routes"]}
-    for tick, force in applied.items():
-        assert per_tick[tick][-1]["force"] == force
+    plan = plan_from_mcap(rec)
+    again = tmp_path / "again.mcap"
+    run_session(SessionOptions(sim=plan.cfg, devices=plan.devices, clock="sim", speed=None,
+                               max_ticks=plan.ticks, record=str(again)))
+    assert read_recording(rec).topic("/forces/applied") == \
+        read_recording(again).topic("/forces/applied")
 
 
 def test_overrun_policy_catches_up_then_drops(tmp_path, cfg):

@@ -50,6 +50,10 @@ def _state(n: int = 1, heading_deg: float = 0.0, r=(0.0, 0.8, 0.0)) -> Character
                           state=np.zeros(n, np.int64), behavior=np.zeros(n, np.int64))
 
 
+DT = 0.001
+MS = 1_000_000  # ns
+
+
 def _sample(force, valid=True, t=0, **extras) -> ForceSample:
     s = ForceSample(t_arrival_ns=t, force=np.asarray(force, float), extras=extras)
     if not valid:
@@ -80,13 +84,13 @@ def test_frames_and_body_points(cfg):
     ch = cfg.character
     routes = [Route(point=(0.0, 0.2, 0.1)), Route(character=1, h=1.0, pos_deg=90.0, frame="body"),
               Route(character=2, frame="heading")]
-    router = Router(ch, 3, routes, ["world", "world", "world"])
+    router = Router(ch, 3, routes, ["world", "world", "world"], DT)
     w = _WorldInputs(3)
     st = _state(3, heading_deg=90.0)  # facing +x
-    router.consume(0, [_sample([0, 0, -10])], 0.0)
-    router.consume(1, [_sample([0, 0, -10])], 0.0)
-    router.consume(2, [_sample([0, 0, -10])], 0.0)  # "backwards" in the heading frame
-    router.apply(w, st, 0.0)
+    router.consume(0, [_sample([0, 0, -10])])
+    router.consume(1, [_sample([0, 0, -10])])
+    router.consume(2, [_sample([0, 0, -10])])  # "backwards" in the heading frame
+    router.apply(w, st)
     rot = st.rot[0]
     np.testing.assert_allclose(w.force[0], [0, 0, -10])  # world frame: as given
     np.testing.assert_allclose(w.point[0], st.r[0] + rot @ [0, 0.2, 0.1])
@@ -98,72 +102,146 @@ def test_frames_and_body_points(cfg):
 
 
 def test_sample_extras_pick_character_point_and_frame(cfg):
-    router = Router(cfg.character, 2, [Route()], ["world"])
+    router = Router(cfg.character, 2, [Route()], ["world"], DT)
     w = _WorldInputs(2)
     st = _state(2, heading_deg=30.0)
     router.consume(0, [_sample([5, 0, 0], character=1, point_body=[0.0, 0.3, 0.15],
-                               frame="world")], 0.0)
-    router.apply(w, st, 0.0)
+                               frame="world")])
+    router.apply(w, st)
     assert not w.force[0].any()
     np.testing.assert_allclose(w.force[1], [5, 0, 0])
     np.testing.assert_allclose(w.point[1], st.r[1] + st.rot[1] @ [0, 0.3, 0.15])
     # a world point is attached to the body where it is, then moves with it
-    router.consume(0, [_sample([5, 0, 0], point_world=[0.1, 1.0, 0.2])], 0.001)
-    router.apply(w, st, 0.001)
+    router.consume(0, [_sample([5, 0, 0], t=MS, point_world=[0.1, 1.0, 0.2])])
+    router.apply(w, st)
     moved = replace(st, r=st.r + [1.0, 0.0, 0.0])
-    router.apply(w, moved, 0.002)
+    router.apply(w, moved)
     np.testing.assert_allclose(w.point[0], [1.1, 1.0, 0.2], atol=1e-12)
     # naming no character of this world: rejected, not applied, counted
-    router.consume(0, [_sample([5, 0, 0], character=7)], 0.003)
+    router.consume(0, [_sample([5, 0, 0], t=3 * MS, character=7)])
     assert router.counters[0].rejected == 1
 
 
 def test_hold_invalid_and_nan_never_reach_the_world(cfg):
-    router = Router(cfg.character, 1, [Route(hold_s=0.1)], ["world"])
+    router = Router(cfg.character, 1, [Route(hold_s=0.1)], ["world"], DT)
     w = _WorldInputs(1)
     st = _state()
-    router.consume(0, [_sample([0, 0, -20])], 0.0)
-    router.apply(w, st, 0.0)
-    assert w.force[0, 2] == -20
+    router.consume(0, [_sample([0, 0, -20])])
+    for _ in range(50):  # held tick after tick
+        router.apply(w, st)
+        assert w.force[0, 2] == -20
     # invalid samples are never applied: the last valid one is held
-    router.consume(0, [_sample([0, 0, -999], valid=False)], 0.05)
-    router.apply(w, st, 0.05)
+    router.consume(0, [_sample([0, 0, -999], valid=False, t=50 * MS)])
+    router.apply(w, st)
     assert w.force[0, 2] == -20 and router.counters[0].invalid == 1
-    # the newest valid sample of a batch wins
-    router.consume(0, [_sample([0, 0, -1]), _sample([0, 0, -2]),
-                       _sample([0, 0, -50], valid=False)], 0.06)
-    router.apply(w, st, 0.06)
+    # of samples that arrived together, the newest valid one acts
+    router.consume(0, [_sample([0, 0, -1], t=51 * MS), _sample([0, 0, -2], t=51 * MS),
+                       _sample([0, 0, -50], valid=False, t=51 * MS)])
+    router.apply(w, st)
     assert w.force[0, 2] == -2
-    # the hold runs out after hold_s without a valid sample
-    router.apply(w, st, 0.2)
-    assert not w.force.any() and router.counters[0].expired == 1
+    # the hold runs out hold_s after that sample, without a valid one
+    for _ in range(99):
+        router.apply(w, st)
+    assert w.force[0, 2] == -2 and router.counters[0].expired == 1
+    router.apply(w, st)
+    assert not w.force.any()
     # a non-finite value that a buggy driver left marked valid is dropped, never applied
-    router.consume(0, [_sample([np.nan, 0, 1])], 0.3)
-    router.apply(w, st, 0.3)
+    router.consume(0, [_sample([np.nan, 0, 1], t=300 * MS)])
+    router.apply(w, st)
     assert not w.force.any() and router.counters[0].nonfinite == 1
     # a real world refuses NaN itself, and the router never sends it one
     world = World(cfg, 1)
-    router.consume(0, [_sample([np.inf, 0, 0])], 0.4)
-    router.apply(world, world.state(), 0.4)
+    router.consume(0, [_sample([np.inf, 0, 0], t=400 * MS)])
+    router.apply(world, world.state())
     world.step()
     assert np.isfinite(world.state().r).all() and not world.held_force.any()
 
 
 def test_two_pushes_on_one_character_keep_the_total_wrench(cfg):
     router = Router(cfg.character, 1, [Route(point=(0.1, 0.3, 0.1)), Route(point=(-0.2, -0.5, 0))],
-                    ["world", "world"])
+                    ["world", "world"], DT)
     w = _WorldInputs(1)
     st = _state(heading_deg=20.0)
     f1, f2 = np.array([0.0, 0.0, -30.0]), np.array([10.0, 0.0, 40.0])
-    router.consume(0, [_sample(f1)], 0.0)
-    router.consume(1, [_sample(f2)], 0.0)
-    a = router.apply(w, st, 0.0)
+    router.consume(0, [_sample(f1)])
+    router.consume(1, [_sample(f2)])
+    a = router.apply(w, st)
     r = st.r[0]
     p1, p2 = a.route_point
     want = np.cross(p1 - r, f1) + np.cross(p2 - r, f2)
     got = np.cross(w.point[0] - r, w.force[0]) + w.torque[0]
     np.testing.assert_allclose(w.force[0], f1 + f2)
     np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+def test_a_backlog_is_consumed_in_one_tick_with_all_its_impulse(cfg):
+    """Issue 13: after a 50 ms stall the next tick takes the 50 samples that queued, and its
+    step carries their whole impulse; then the ticks go on at the device's force."""
+    router = Router(cfg.character, 1, [Route()], ["world"], DT)
+    w = _WorldInputs(1)
+    st = _state()
+    for k in range(10):
+        router.consume(0, [_sample([10, 0, 0], t=k * MS)])
+        router.apply(w, st)
+        assert w.force[0, 0] == 10
+    router.consume(0, [_sample([10, 0, 0], t=k * MS) for k in range(10, 60)])  # the stall
+    a = router.apply(w, st)
+    np.testing.assert_allclose(a.route_impulse[0], [10 * 0.050, 0, 0], rtol=1e-12)
+    for k in range(60, 65):
+        router.consume(0, [_sample([10, 0, 0], t=k * MS)])
+        router.apply(w, st)
+        assert w.force[0, 0] == 10
+
+
+def test_impulse_survives_any_loop_timing(cfg):
+    """A 1 kHz push with a changing profile, consumed by a loop that runs late, drops
+    ticks and runs catch-up ticks back to back (random but seeded): the impulse the world
+    gets is the device's, and the force moves to a body point with its exact torque."""
+    rng = np.random.default_rng(5)
+    router = Router(cfg.character, 1, [Route(h=1.0, pos_deg=30.0, frame="body")], ["body"], DT)
+    w = _WorldInputs(1)
+    st = _state(heading_deg=40.0)
+    n = 400
+    t_s = np.arange(n) * MS + rng.integers(0, 300_000, n)  # arrival jitter up to 0.3 ms
+    f_s = np.stack([np.sin(np.arange(n) / 30.0) * 50, np.zeros(n), np.cos(np.arange(n) / 50.0)
+                    * 20], axis=1)
+    f_s[-50:] = 0.0  # the push ends; the sensor goes on reading zero
+    samples = [_sample(f, t=int(t)) for f, t in zip(f_s, t_s, strict=True)]
+    got = np.zeros(3)
+    moment = np.zeros(3)
+    wall, k, ticks = 0, 0, 0
+    while k < n:
+        wall += int(rng.choice([MS, MS, MS, 3 * MS, 12 * MS, 0]))  # late, very late, catch-up
+        batch = []
+        while k < n and t_s[k] <= wall:
+            batch.append(samples[k])
+            k += 1
+        router.consume(0, batch)
+        a = router.apply(w, st)
+        ticks += 1
+        if a is not None:
+            got += a.route_impulse[0]
+            moment += np.cross(w.point[0] - st.r[0], w.force[0] * DT) + w.torque[0] * DT
+    assert ticks < n / 2  # the loop ran at well under the device's rate
+    rot = st.rot[0]
+    want = rot @ (f_s[:-1] * np.diff(t_s)[:, None] * 1e-9).sum(axis=0)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    arm = rot @ surface_point(cfg.character, 1.0, math.radians(30.0))[0]
+    np.testing.assert_allclose(moment, np.cross(arm, want), rtol=1e-9, atol=1e-12)
+
+
+def test_a_paused_world_takes_no_impulse(cfg):
+    router = Router(cfg.character, 1, [Route()], ["world"], DT)
+    w = _WorldInputs(1)
+    st = _state()
+    router.consume(0, [_sample([10, 0, 0], t=0)])
+    router.apply(w, st)
+    for k in range(1, 20):  # paused: read, not applied
+        router.consume(0, [_sample([99, 0, 0], t=k * MS)])
+        router.skip()
+    router.consume(0, [_sample([10, 0, 0], t=20 * MS)])
+    a = router.apply(w, st)
+    assert a.route_force[0, 0] == 10
 
 
 def test_route_parsing():

@@ -1,0 +1,97 @@
+"""Issue 13, the loop in real time: impulses survive stalled and dropped ticks, a device's
+backlog is consumed in one tick, and a stalled session replays bit for bit. The stalls are a
+test hook (a sleep in the tick, through ``Session(on_tick=...)``), not the machine's load:
+these tests assert what the loop does with a late tick, never how fast it is."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from interact.channels import applied, samples
+from interact.recorder import read_recording
+from interact.replay import plan_from_mcap
+from interact.session import Session, run_session
+from interact.session_config import DeviceEntry, SessionOptions
+
+PUSH = "mock://impacts?t=0.3&magnitude=200&duration=0.2"  # 40 N s on the chest
+
+
+def _stalled(fraction: float, sleep_s: float, seed: int = 0):
+    """An ``on_tick`` hook that sleeps ``sleep_s`` in a seeded ``fraction`` of the ticks."""
+    rng = np.random.default_rng(seed)
+    return lambda session: time.sleep(sleep_s) if rng.random() < fraction else None
+
+
+def _device_impulse(rec) -> float:
+    """|impulse| the device gave: each valid sample's force for its own duration (until
+    the next sample)."""
+    rows = rec.topic(samples.CHANNEL.topic_of(0))
+    t = np.array([s["t_arrival_ns"] for s in rows if s["valid"]], np.int64)
+    f = np.array([np.linalg.norm(s["force"]) for s in rows if s["valid"]])
+    return float((f[:-1] * np.diff(t) * 1e-9).sum())
+
+
+def _applied(rec) -> tuple[np.ndarray, list[int]]:
+    """The impulse the world received (sum over ticks) and the ticks anything acted in."""
+    msgs = rec.topic(applied.CHANNEL.topic)
+    total = np.zeros(3)
+    for m in msgs:
+        for r in m["routes"]:
+            total += r["impulse"]
+    return total, [m["tick"] for m in msgs if m["routes"]]
+
+
+def test_impulse_is_conserved_when_30_percent_of_ticks_stall(tmp_path, cfg):
+    rec_path = tmp_path / "stalled.mcap"
+    opts = SessionOptions(sim=cfg, devices=[DeviceEntry(PUSH)], clock="wall", duration=0.9,
+                          record=str(rec_path))
+    result = Session(opts, on_tick=_stalled(0.3, 0.004)).run()
+    assert result.loop["dropped"] > 0  # the hook made the loop drop ticks
+    rec = read_recording(rec_path)
+    device = _device_impulse(rec)
+    assert abs(device - 40.0) < 0.5  # 200 samples of 200 N at 1 kHz
+    world, ticks = _applied(rec)
+    assert len(ticks) < 200  # fewer ticks than samples carried the push
+    assert abs(np.linalg.norm(world) - device) <= 0.01 * device
+    # and the world moved with it: the replay of this stalled session is bit-identical
+    plan = plan_from_mcap(rec_path)
+    again = tmp_path / "again.mcap"
+    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
+                               devices=plan.devices, clock="sim", speed=None,
+                               max_ticks=plan.ticks, record=str(again),
+                               commands_at=plan.commands_at))
+    a, b = rec, read_recording(again)
+    for topic in ("/characters/state", "/forces/applied"):  # t: the live loop's wall time
+        assert [{**m, "t": 0} for m in a.topic(topic)] == \
+            [{**m, "t": 0} for m in b.topic(topic)], topic
+
+
+def test_a_backlog_after_a_50_ms_stall_is_consumed_in_one_tick(tmp_path, cfg):
+    """The tick after a 50 ms stall takes the ~50 samples that queued and its step carries
+    all of their impulse; none waits for a later tick."""
+    rec_path = tmp_path / "stall.mcap"
+    stall_at = 400
+
+    def hook(session):
+        if session.tick == stall_at:
+            time.sleep(0.05)
+
+    opts = SessionOptions(sim=cfg, devices=[DeviceEntry("mock://constant?force=0,0,-20")],
+                          clock="wall", duration=0.7, record=str(rec_path))
+    Session(opts, on_tick=hook).run()
+    rec = read_recording(rec_path)
+    rows = rec.topic(samples.CHANNEL.topic_of(0))
+    per_tick = np.bincount([s["tick"] for s in rows])
+    assert per_tick[stall_at] >= 45  # the backlog, all in the tick after the stall
+    t_tick = next(s["t_loop"] for s in rows if s["tick"] == stall_at)
+    left = [s for s in rows if s["tick"] > stall_at and s["t"] < t_tick - 0.002]
+    assert not left  # nothing that had come by then waited for a later tick
+    after = [m for m in rec.topic(applied.CHANNEL.topic) if m["tick"] == stall_at]
+    impulse = after[0]["routes"][0]["impulse"][2]
+    mine = [s for s in rows if s["tick"] == stall_at]
+    span = (mine[-1]["t_arrival_ns"] - mine[0]["t_arrival_ns"]) * 1e-9
+    # the backlog's impulse, in one step (give or take the few ms of the held force that
+    # the ticks before had already applied ahead of the samples' arrival stamps)
+    assert abs(impulse + 20 * span) < 20 * 0.005
