@@ -129,8 +129,12 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
         "period_us": lp["period_us"],
         "lateness_us": {"p99": lp["lateness_us"]["p99"]},
         "overruns": lp["overruns"],
+        "dropped": lp["dropped"],
         "device_latency_us": {"p50": round(float(np.percentile(lat_a, 50)), 1),
                               "p99": round(float(np.percentile(lat_a, 99)), 1)},
+        # the tick's own work, beside the bare mj_step timed inside the same ticks
+        "tick_work_us": {k: lp["tick_work_us"][k] for k in ("p50", "p99")},
+        "mujoco_step_us": {k: lp["mujoco_step_us"][k] for k in ("p50", "p99")},
     }
     extra = {"probes": len(writes), "matched": len(lat), "dropped": lp["dropped"],
              "ticks": lp["ticks"], "scheduling": started.get("scheduling", "?"),
@@ -169,13 +173,22 @@ def run(args: argparse.Namespace) -> dict:
 def format_table(result: dict) -> str:
     extra = result.get("_extra", {})
     lines = [f"{'':10} {'period p50':>11} {'p99':>8} {'max':>8} {'late p99':>9} "
-             f"{'overruns>1ms':>13} {'dev lat p50':>12} {'p99':>8}   (us)"]
+             f"{'overruns>1ms':>13} {'dev lat p50':>12} {'p99':>8} {'work p50':>9} "
+             f"{'p99':>7} {'mj_step p50':>12} {'p99':>6}   (us)"]
     for name in ("idle", "rendering"):
         r = result[name]
+        w, m = r["tick_work_us"], r["mujoco_step_us"]
         lines.append(f"{name:10} {r['period_us']['p50']:>11.1f} {r['period_us']['p99']:>8.1f} "
                      f"{r['period_us']['max']:>8.1f} {r['lateness_us']['p99']:>9.1f} "
                      f"{r['overruns']:>13d} {r['device_latency_us']['p50']:>12.1f} "
-                     f"{r['device_latency_us']['p99']:>8.1f}")
+                     f"{r['device_latency_us']['p99']:>8.1f} {w['p50']:>9.1f} {w['p99']:>7.1f} "
+                     f"{m['p50']:>12.1f} {m['p99']:>6.1f}")
+    for name in ("idle", "rendering"):
+        r = result[name]
+        w, m = r["tick_work_us"], r["mujoco_step_us"]
+        if m["p50"] > 0:
+            lines.append(f"{name}: tick work p50 {w['p50'] / m['p50']:.1f}x, p99 "
+                         f"{w['p99'] / m['p50']:.1f}x the bare mj_step p50 of the same ticks")
     for name in ("idle", "rendering"):
         e = extra.get(name)
         if e:

@@ -58,7 +58,8 @@ def window_available() -> bool:
 def status_lines(s: LoopSnapshot, labels: dict[int, str] | None = None) -> list[str]:
     """HUD lines: loop rate, lateness, overruns, and each device's state and rate (a
     handle's coupling and the force it is sent). ``labels`` name devices (by index)."""
-    lines = [f"loop {s.loop_rate_hz:6.0f} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
+    of = f" of {s.target_rate_hz:.0f}" if s.target_rate_hz else ""
+    lines = [f"loop {s.loop_rate_hz:6.0f}{of} Hz  late p99 {s.lateness_p99_us:4.0f} us  "
              f"overruns {s.overruns}"]
     names = [d.get("name", "") for d in s.status.get("devices", [])]
     labels = labels or {}

@@ -87,12 +87,16 @@ class TickTime:
 
 
 class LoopStats:
-    """Lateness and period of every tick (a ring for percentiles, exact counters)."""
+    """Lateness and period of every tick, and the work of every tick with the bare
+    ``mj_step`` inside it (rings for percentiles, exact counters)."""
 
     def __init__(self, period_ns: int, ring: int = RING) -> None:
         self.period_ns = period_ns
         self.lateness = np.zeros(ring, np.int64)
         self.period = np.zeros(ring, np.int64)
+        self.work = np.zeros(ring, np.int64)  # ns the tick spent outside the pacer's wait
+        self.step = np.zeros(ring, np.int64)  # ns of the world's mj_step in that tick
+        self.worked = 0
         self.ticks = 0
         self.overruns_1ms = 0  # ticks that started more than 1 ms late
         self.dropped = 0  # ticks skipped by the overrun policy
@@ -121,6 +125,19 @@ class LoopStats:
             self.dropped += tick.dropped
             self.overrun_events += 1
         self.max_lateness_ns = max(self.max_lateness_ns, tick.lateness_ns)
+
+    def record_work(self, work_ns: int, step_ns: int) -> None:
+        """One tick's work (its start to its end) and the mj_step inside it."""
+        k = self.worked % len(self.work)
+        self.work[k] = work_ns
+        self.step[k] = step_ns
+        self.worked += 1
+
+    def work_summary(self) -> dict[str, dict[str, float]]:
+        """``tick_work_us`` and ``mujoco_step_us`` percentiles over the ticks kept."""
+        n = min(self.worked, len(self.work))
+        return {"tick_work_us": _percentiles(self.work[:n] / 1e3),
+                "mujoco_step_us": _percentiles(self.step[:n] / 1e3)}
 
     def update_rate(self, now_ns: int) -> float:
         """The frequency counter: ticks per second since the previous call (which was
@@ -154,6 +171,14 @@ class LoopStats:
             "dropped": self.dropped,
             "overrun_events": self.overrun_events,
         }
+
+
+def _percentiles(a: np.ndarray) -> dict[str, float]:
+    if not len(a):
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    p50, p99 = np.percentile(a, (50, 99))
+    return {"p50": round(float(p50), 1), "p99": round(float(p99), 1),
+            "max": round(float(a.max()), 1)}
 
 
 class Pacer:

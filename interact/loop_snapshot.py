@@ -56,8 +56,8 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
 # proxy_state of a device: no proxy (a force device), released, coupled
 NO_PROXY, RELEASED, COUPLED = 0, 1, 2
 # header: seq, tick, n, d, paused, overruns, status_len, running, pushes, replays, replaying;
-# then f8: sim_time, rate, p99, push_t
-_HEAD_I, _HEAD_F = 11, 4
+# then f8: sim_time, rate, p99, push_t, the rate the loop is asked for
+_HEAD_I, _HEAD_F = 11, 5
 
 
 @dataclass
@@ -94,6 +94,7 @@ class LoopSnapshot:
     replays: int = 0
     replaying: bool = False
     push_t: float = 0.0
+    target_rate_hz: float = 0.0  # the rate asked for (the HUD shows it beside the achieved)
 
 
 def _layout(n: int, d: int) -> tuple[dict[str, tuple[int, str, tuple[int, ...]]], int]:
@@ -137,7 +138,8 @@ class SnapshotBuffer:
                 loop_rate_hz: float, lateness_p99_us: float, overruns: int, paused: bool,
                 running: bool = True, status: dict[str, Any] | None = None,
                 devices: dict[str, np.ndarray] | None = None,
-                push: tuple[int, int, bool, float] = (0, 0, False, 0.0)) -> None:
+                push: tuple[int, int, bool, float] = (0, 0, False, 0.0),
+                target_rate_hz: float = 0.0) -> None:
         """``devices``: the optional per-device fields (``device_off``, ``proxy_state``,
         ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was.
         ``push``: (pushes, replays, replaying, push_t) of the last push."""
@@ -145,8 +147,9 @@ class SnapshotBuffer:
         hi[0] += 1  # odd: writing
         hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
         hi[8], hi[9], hi[10] = push[0], push[1], int(push[2])
-        self._hf[0], self._hf[1], self._hf[2], self._hf[3] = (sim_time, loop_rate_hz,
-                                                              lateness_p99_us, push[3])
+        hf = self._hf
+        hf[0], hf[1], hf[2], hf[3], hf[4] = (sim_time, loop_rate_hz, lateness_p99_us, push[3],
+                                             target_rate_hz)
         a["r"][:] = state.r
         a["rdot"][:] = state.rdot
         a["theta"][:] = state.theta
@@ -200,7 +203,7 @@ class SnapshotBuffer:
                                 overruns=int(head[5]), paused=bool(head[4]),
                                 running=bool(head[7]), status=status, pushes=int(head[8]),
                                 replays=int(head[9]), replaying=bool(head[10]),
-                                push_t=float(hf[3]), **arrays)
+                                push_t=float(hf[3]), target_rate_hz=float(hf[4]), **arrays)
         return None
 
     def close(self) -> None:

@@ -270,6 +270,7 @@ class Session:
                 self.opts.loop.__dict__),
             "argv": json.dumps(self.opts.argv), "started_unix_ns": str(time.time_ns()),
             "pid": str(os.getpid()), "scheduling": self.scheduling,
+            "rate": json.dumps({"rate_hz": 1.0 / self.dt, **self.opts.rate_choice}),
         }
 
     # -- running ------------------------------------------------------------------------
@@ -402,6 +403,8 @@ class Session:
                     self._status(now, t_loop_ns)
                 if self.on_tick is not None:
                     self.on_tick(self)
+                self.stats.record_work(time.perf_counter_ns() - now,
+                                       self.world.mj_step_ns if not self.paused else 0)
         finally:
             wall_s = (time.perf_counter_ns() - wall0) / 1e9
             result = self._finish(wall_s, error)
@@ -722,7 +725,8 @@ class Session:
             lateness_p99_us=status["lateness_us"]["p99"] if status else 0.0,
             overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
             status=status if fresh else None, devices=self._device_snapshot(),
-            push=(lp.pushes, lp.replays, lp.replaying, lp.t0))
+            push=(lp.pushes, lp.replays, lp.replaying, lp.t0),
+            target_rate_hz=1.0 / self.dt)
 
     def _device_snapshot(self) -> dict[str, np.ndarray]:
         """The per-device snapshot fields: switched off, and the proxies of handles."""
@@ -753,6 +757,7 @@ class Session:
             d["nonfinite"] = c.nonfinite
             d["rejected"] = c.rejected
         loop = self.stats.summary() if self.stats.ticks else {"ticks": 0}
+        loop.update(self.stats.work_summary())
         if self.snapshot is not None:
             self._publish(running=False)
         rec = self.recorder

@@ -81,6 +81,7 @@ class SessionOptions:
     foxglove: str | None = None  # HOST:PORT: serve the session to Foxglove (interact.foxglove)
     source: str = "live"
     argv: list[str] = field(default_factory=list)
+    rate_choice: dict[str, Any] = field(default_factory=dict)  # interact.rate: measured, chosen
 
 
 def split_session_config(root: Section) -> tuple[Section, Section, list[Section]]:

@@ -9,6 +9,7 @@ MuJoCo's, so identical inputs give identical trajectories.
 from __future__ import annotations
 
 import copy
+import time
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -88,6 +89,7 @@ class World:
         self._warnings = self.data.warning.number  # a view: MuJoCo's warning counters
         self.failed: str | None = None  # why the world stopped for good (UnstableSimulation)
         self.failed_at = 0.0
+        self.mj_step_ns = 0  # how long the last bare mj_step took (the loop's yardstick)
         mujoco.mj_forward(self.model, self.data)
         self._check_warnings(0.0)
         self._kin = self._read_kinematics()
@@ -204,7 +206,9 @@ class World:
         self._add_external(t, kin, force, torque)
         self._xfrc[:, :3] = force
         self._xfrc[:, 3:] = torque
+        t0 = time.perf_counter_ns()
         mujoco.mj_step(self.model, self.data)
+        self.mj_step_ns = time.perf_counter_ns() - t0
         if self._warnings.any():
             self._check_warnings(t)
         self._kin = self._read_kinematics()

@@ -61,8 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a device URL or file, with an optional '#route' (repeatable)")
     p.add_argument("--characters", type=int, default=1, metavar="N",
                    help="characters in the world (default 1)")
-    p.add_argument("--rate", type=float, metavar="HZ",
-                   help="loop rate in Hz (sets the step 1/HZ s)")
+    p.add_argument("--rate", type=_rate, metavar="HZ|auto",
+                   help="loop rate in Hz (sets the step 1/HZ s); auto: the highest of "
+                        "1000/500/250 Hz this machine holds, measured at the start")
     p.add_argument("--sim-clock", action="store_true",
                    help="simulated clock, as fast as possible (mock devices; needs --duration)")
     p.add_argument("--no-realtime", action="store_true",
@@ -73,15 +74,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def status_printer(quiet: bool):
-    """One status line per second on stderr."""
+def _rate(text: str) -> float | str:
+    """``--rate``: a number of Hz or ``auto``."""
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: a rate in Hz or auto") from None
+
+
+def status_printer(quiet: bool, target_hz: float = 0.0):
+    """One status line per second on stderr: the achieved rate beside the one asked for."""
     if quiet:
         return None
+    of = f" of {target_hz:.0f}" if target_hz else ""
 
     def show(s: dict[str, Any]) -> None:
         devs = "  ".join(f"[{d['index']}] {d['rate_hz']:.0f} Hz"
                          f"{'' if d['connected'] else ' DISCONNECTED'}" for d in s["devices"])
-        print(f"t {s['t']:7.1f} s  loop {s['rate_hz']:6.1f} Hz  late p99 "
+        print(f"t {s['t']:7.1f} s  loop {s['rate_hz']:6.1f}{of} Hz  late p99 "
               f"{s['lateness_us']['p99']:5.0f} us  overruns {s['overruns']}  {devs}",
               file=sys.stderr, flush=True)
 
@@ -122,14 +134,19 @@ def run(args: argparse.Namespace) -> int:
     if args.characters < 1:
         raise UserError(f"--characters {args.characters}: must be at least 1")
     check_number("--duration", args.duration, above=0)
-    check_number("--rate", args.rate, above=0)
+    if args.rate != "auto":
+        check_number("--rate", args.rate, above=0)
     if args.sim_clock and args.duration is None:
         raise UserError("--sim-clock runs as fast as possible: give --duration")
     if args.video and not args.headless:
         raise UserError("--video renders headless: add --headless")
     cfg, sess, tables = load_session_config(args.config)
     loop, rec, rate = loop_settings(sess)
-    cfg = with_rate(cfg, args.rate or rate)
+    cfg = with_rate(cfg, (None if args.rate == "auto" else args.rate) or rate)
+    rate_choice = {} if args.sim_clock else _hold_rate(cfg, args.characters, args.rate,
+                                                       args.quiet)
+    if rate_choice:
+        cfg = with_rate(cfg, rate_choice["rate_hz"])
     if args.no_realtime:
         loop = replace(loop, realtime=False)
     if args.record:
@@ -141,9 +158,29 @@ def run(args: argparse.Namespace) -> int:
         clock="sim" if args.sim_clock else "wall", speed=None if args.sim_clock else 1.0,
         duration=args.duration, record=args.record, loop=loop, rec=rec,
         foxglove=foxglove_address(args),
-        source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:])
+        source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:],
+        rate_choice=rate_choice)
     if args.video:
         return finish(run_video(opts, args.video, args.keyframes), args.quiet)
     if not args.headless and display_available() and not args.sim_clock:
         return finish(run_windowed(opts, keyframes=args.keyframes), args.quiet)
-    return finish(run_session(opts, on_status=status_printer(args.quiet)), args.quiet)
+    return finish(run_session(opts, on_status=status_printer(args.quiet, 1.0 / cfg.world.dt)),
+                  args.quiet)
+
+
+def _hold_rate(cfg, n: int, asked: float | str | None, quiet: bool) -> dict[str, Any]:
+    """Measure this machine's tick; say in one line when the rate cannot be held; with
+    ``--rate auto`` pick the rate. What was measured and chosen goes in the recording."""
+    from interact.rate import advice, auto_rate, measure_tick_cost
+
+    cost = measure_tick_cost(cfg, n)
+    hz = auto_rate(cost) if asked == "auto" else 1.0 / cfg.world.dt
+    if asked == "auto":
+        if not quiet:
+            print(f"interact: --rate auto: {hz:.0f} Hz (a tick costs {cost.p99_us:.0f} us p99 "
+                  "here)", file=sys.stderr)
+    else:
+        line = advice(cost, hz)
+        if line:
+            print(f"interact: {line}", file=sys.stderr)
+    return {"asked": asked or "config", "rate_hz": hz, "tick_cost": cost.as_dict()}

@@ -56,7 +56,9 @@ def test_bench_loop_json(repo):
     result = json.loads(r.stdout)
     assert set(result) == {"idle", "rendering"}
     for run in result.values():
-        assert set(run) == {"period_us", "lateness_us", "overruns", "device_latency_us"}
+        assert set(run) == {"period_us", "lateness_us", "overruns", "dropped",
+                            "device_latency_us", "tick_work_us", "mujoco_step_us"}
+        assert 0 < run["mujoco_step_us"]["p50"] <= run["tick_work_us"]["p50"]
         assert set(run["period_us"]) == {"p50", "p99", "max"}
         assert set(run["lateness_us"]) == {"p99"}
         assert set(run["device_latency_us"]) == {"p50", "p99"}

@@ -5,11 +5,13 @@ these tests assert what the loop does with a late tick, never how fast it is."""
 
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
 
 from interact.channels import applied, samples
+from interact.rate import RATES, TickCost, advice, auto_rate, measure_tick_cost
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
 from interact.session import Session, run_session
@@ -95,3 +97,33 @@ def test_a_backlog_after_a_50_ms_stall_is_consumed_in_one_tick(tmp_path, cfg):
     # the backlog's impulse, in one step (give or take the few ms of the held force that
     # the ticks before had already applied ahead of the samples' arrival stamps)
     assert abs(impulse + 20 * span) < 20 * 0.005
+
+
+def test_rate_auto_picks_a_lower_rate_when_the_tick_is_inflated(cfg):
+    """The start-up probe runs the session's own tick; a hook that makes every tick cost
+    1.3 ms more leaves 1 kHz and 500 Hz out of reach (their periods' headroom), so auto
+    takes 250 Hz, and the requested 1 kHz gets its one-line warning."""
+    cost = measure_tick_cost(cfg, 1, ticks=40, on_tick=lambda s: time.sleep(0.0013))
+    assert cost.p99_us >= 1300 and 0 < cost.mj_step_us < cost.p50_us
+    assert auto_rate(cost) == 250.0
+    line = advice(cost, 1000.0)
+    assert line.startswith("this machine cannot hold 1000 Hz: a tick costs")
+    assert auto_rate(TickCost(100.0, 200.0, 5.0)) == 1000.0
+    assert auto_rate(TickCost(500.0, 900.0, 5.0)) == 500.0
+    assert "--rate auto would pick 500 Hz" in advice(TickCost(500.0, 900.0, 5.0), 1000.0)
+    assert advice(TickCost(100.0, 200.0, 5.0), 1000.0) is None
+
+
+def test_rate_auto_is_recorded_and_replayed_at(tmp_path, cli):
+    rec_path = tmp_path / "auto.mcap"
+    r = cli("run", "--headless", "--rate", "auto", "--duration", "1.5", "--record", rec_path,
+            "--device", "mock://constant?force=0,0,-5")
+    assert r.returncode == 0, r.stderr
+    assert "--rate auto:" in r.stderr and " Hz" in r.stderr
+    meta = read_recording(rec_path).session
+    rate = json.loads(meta["rate"])
+    assert rate["asked"] == "auto" and rate["rate_hz"] in RATES
+    assert float(meta["dt"]) == 1.0 / rate["rate_hz"]
+    assert rate["tick_cost"]["p99_us"] > 0
+    assert plan_from_mcap(rec_path).cfg.world.dt == float(meta["dt"])
+    assert f"of {rate['rate_hz']:.0f} Hz" in r.stderr  # the status line: achieved of asked
