@@ -3,9 +3,13 @@ they moved, on the channels of :mod:`interact.channels` (each with its schema, s
 and PlotJuggler read them as they are). This module is the file: writing it from the loop,
 and reading it back.
 
-Times: each message's log time is the Unix time of the tick it belongs to; a sample's
-publish time is the Unix time it arrived. Inside the JSON, ``t`` is seconds since the
-session started (``tick`` is the loop tick, the key that replay uses).
+Times: each message's log time is the Unix time of the tick it belongs to (of a batch of
+rows: its first row's); a sample's publish time is the Unix time it arrived. Inside the
+messages, ``t`` is seconds since the session started (``tick`` is the loop tick, the key
+that replay uses).
+
+The tick-rate channels are written as rows (interact.channels.base): the loop appends one
+tuple per row, and every ``batch_ms`` (10 ms) each channel's rows go out as one message.
 
 Metadata ``interact.session`` holds the format version, the config TOML as read, versions,
 the devices and their routes; ``interact.end`` (written on a clean close) the totals.
@@ -27,15 +31,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Message, Metadata
+from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from common.errors import UserError
 from common.paths import open_for_writing
-from interact.channels import CHANNELS, SCHEMA_ENCODING, decode
+from interact.channels import CHANNELS, SCHEMA_ENCODING, messages_of
 from interact.mcapscan import ScanReport, scan
 
-FORMAT = "interact-session/1"
+FORMAT = "interact-session/2"  # 2: binary rows on the tick-rate channels
+FORMATS = ("interact-session/1", FORMAT)  # what this version reads and replays
+BATCH_MS = 10.0
 PROFILE = "interact"
 
 
@@ -50,9 +56,13 @@ class Recorder:
     error: str | None = None
     _writer: Writer | None = field(default=None, repr=False)
     _f: Any = field(default=None, repr=False)
-    _ch: dict[str, tuple[int, Any]] = field(default_factory=dict, repr=False)  # id, encoder
+    _ch: dict[str, tuple[int, Any]] = field(default_factory=dict, repr=False)  # id, channel
+    _rows: dict[str, list[Any]] = field(default_factory=dict, repr=False)  # pending, per topic
+    _side: dict[str, list[Any]] = field(default_factory=dict, repr=False)
+    _first_ns: dict[str, tuple[int, int]] = field(default_factory=dict, repr=False)
     _last_flush: float = 0.0
-    messages: int = 0
+    _last_batch: float = 0.0
+    messages: int = 0  # messages (rows) recorded
 
     @classmethod
     def open(cls, path: str | Path, metadata: dict[str, str], device_names: list[str],
@@ -81,9 +91,9 @@ class Recorder:
             for i, name in (enumerate(self.device_names) if c.per_device else [(None, None)]):
                 topic = c.topic_of(i)
                 meta = {"device": name} if name is not None else {}
-                self._ch[topic] = (w.register_channel(topic, c.encoding, sid, meta), c.encode)
+                self._ch[topic] = (w.register_channel(topic, c.encoding, sid, meta), c)
         w.flush()
-        self._last_flush = time.perf_counter()
+        self._last_flush = self._last_batch = time.perf_counter()
 
     def _guard(self, fn, *args) -> None:
         if self.error is not None:
@@ -99,21 +109,58 @@ class Recorder:
         """One message; ``t_ns`` (and ``publish_ns``) in ns since the session started."""
         if self.error is not None or self._writer is None:
             return
-        cid, encode = self._ch[topic]
+        cid, channel = self._ch[topic]
         log = self.t0_unix_ns + t_ns
         pub = log if publish_ns is None else self.t0_unix_ns + publish_ns
         self.messages += 1
-        self._guard(self._writer.add_message, cid, log, encode(obj), pub)
+        self._guard(self._writer.add_message, cid, log, channel.encode(obj), pub)
+
+    def add_row(self, topic: str, t_ns: int, row: Any, publish_ns: int | None = None) -> None:
+        """One row (a tuple, or a structured array of rows) of a rows channel; it goes out
+        with the channel's next batch."""
+        pending = self._rows.get(topic)
+        if pending is None:
+            pending = self._rows[topic] = []
+            self._first_ns[topic] = (t_ns, t_ns if publish_ns is None else publish_ns)
+        pending.append(row)
+        self.messages += 1 if type(row) is tuple else len(row)
+
+    def side_index(self, topic: str, value: Any) -> int:
+        """Where ``value`` (a row's variable part) sits in the topic's next batch: the same
+        as the row before it, or appended."""
+        side = self._side.setdefault(topic, [])
+        if not side or side[-1] != value:
+            side.append(value)
+        return len(side) - 1
+
+    def _write_batches(self) -> None:
+        w = self._writer
+        for topic, pending in self._rows.items():
+            if not pending:
+                continue
+            cid, channel = self._ch[topic]
+            t_ns, pub_ns = self._first_ns.pop(topic)
+            data = channel.rows.pack(pending, self._side.pop(topic, ()))
+            self._guard(w.add_message, cid, self.t0_unix_ns + t_ns, data,
+                        self.t0_unix_ns + pub_ns)
+        self._rows.clear()
 
     def maybe_flush(self) -> None:
-        """Close the chunk and flush the file when ``flush_ms`` has passed."""
+        """Every ``batch_ms`` write the pending rows; every ``flush_ms`` close the chunk and
+        flush the file."""
         now = time.perf_counter()
-        if now - self._last_flush >= self.flush_ms * 1e-3 and self._writer is not None:
+        if self._writer is None or now - self._last_batch < BATCH_MS * 1e-3:
+            return
+        self._last_batch = now
+        self._write_batches()
+        if now - self._last_flush >= self.flush_ms * 1e-3:
             self._last_flush = now
             self._guard(self._writer.flush)
 
     def close(self, end: dict[str, str] | None = None) -> None:
         """Write the summary (and ``end`` metadata) and close; safe after an error."""
+        if self._writer is not None and self.error is None:
+            self._write_batches()
         w, self._writer = self._writer, None
         if w is not None and self.error is None:
             if end:
@@ -207,13 +254,16 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
     p = Path(path)
     report = ScanReport()
     chans: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
     meta: dict[str, dict[str, str]] = {}
     msgs: dict[str, list[tuple[int, int, dict[str, Any]]]] = {}
     last: int | None = None
     offset_ns: int | None = None  # log time minus session time, from any message with "t"
     bad_meta: list[str] = []
     for rec in scan(str(p), report):
-        if isinstance(rec, Channel):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
             chans[rec.id] = rec
             msgs.setdefault(rec.topic, [])
         elif isinstance(rec, Metadata):
@@ -222,13 +272,15 @@ def read_recording(path: str | Path, topics: set[str] | None = None) -> Recordin
             ch = chans.get(rec.channel_id)
             if ch is None or (topics is not None and ch.topic not in topics):
                 continue
+            schema = schemas.get(ch.schema_id)
             try:
-                obj = decode(ch.message_encoding, rec.data)
+                objs = messages_of(ch.topic, ch.message_encoding, rec.data,
+                                   schema.data if schema else None)
             except ValueError:
                 continue
-            if offset_ns is None and isinstance(obj.get("t"), int | float):
-                offset_ns = rec.log_time - round(obj["t"] * 1e9)
-            msgs[ch.topic].append((rec.log_time, rec.publish_time, obj))
+            if offset_ns is None and objs and isinstance(objs[0].get("t"), int | float):
+                offset_ns = rec.log_time - round(objs[0]["t"] * 1e9)
+            msgs[ch.topic].extend((rec.log_time, rec.publish_time, obj) for obj in objs)
             last = rec.log_time if last is None else max(last, rec.log_time)
     if "interact.session" not in meta:
         raise UserError(f"{p}: not an interact recording (no interact.session metadata)"

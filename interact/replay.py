@@ -28,7 +28,7 @@ from interact.channels import samples as sample_channel
 from interact.channels import state as state_channel
 from interact.channels.samples import sample
 from interact.forcelog import CsvOptions, ForceLogFeed, scan_force_log
-from interact.recorder import FORMAT, Recording, read_recording
+from interact.recorder import FORMATS, Recording, read_recording
 from interact.router import Route
 from interact.session_config import DeviceEntry, load_session_config
 from sim.config import SimConfig
@@ -185,9 +185,9 @@ def recorded_session(rec: Recording) -> RecordedSession:
     message), so a crafted file can neither divide by zero nor run for ever."""
     origin = str(rec.path)
     meta = rec.session
-    if meta.get("format") != FORMAT:
-        raise UserError(f"{origin}: recording format {meta.get('format')!r} is not "
-                        f"{FORMAT!r} (made by another version of interact?)")
+    if meta.get("format") not in FORMATS:
+        raise UserError(f"{origin}: recorded by another version of interact (format "
+                        f"{meta.get('format')!r}; this one reads {', '.join(FORMATS)})")
     sec = Section({k: _metadata_value(origin, k, meta.get(k)) for k in ("dt", "characters",
                                                                      "devices") if k in meta},
                   origin, "interact.session")

@@ -486,9 +486,10 @@ class Session:
         if applied is not None:
             self.applied = applied
             if rec is not None:
-                rec.write(APPLIED, t_loop_ns, channels.applied.message(applied, tick, t_loop))
+                for row in channels.applied.rows(applied, tick, t_loop):
+                    rec.add_row(APPLIED, t_loop_ns, row)
         if self.steps % state_every == 0 and rec is not None:
-            rec.write(STATE, t_loop_ns, channels.state.message(world.state(), tick, t_loop))
+            rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop))
         if self.steps % self._scene_every == 0 and rec is not None:
             for topic, msg in self._foxglove_messages(t_loop, rec.t0_unix_ns + t_loop_ns):
                 rec.write(topic, t_loop_ns, msg)
@@ -521,7 +522,7 @@ class Session:
             return
         proxy, _ = self.haptics.coupling.proxy_state()
         for h in np.flatnonzero(write).tolist():
-            rec.write(FEEDBACK, t_loop_ns, channels.feedback.message(
+            rec.add_row(FEEDBACK, t_loop_ns, channels.feedback.row(
                 tick, t_loop, self.coupled[h], forces[h].tolist(), proxy[h].tolist(),
                 bool(active[h])))
 
@@ -545,9 +546,10 @@ class Session:
         assert rec is not None
         topic = channels.samples.CHANNEL.topic_of(i)
         t0 = self.t0_ns
-        message = channels.samples.message
+        row, extras = channels.samples.row, channels.samples.extras
         for s in batch:
-            rec.write(topic, t_loop_ns, message(s, tick, t_loop, t0), s.t_arrival_ns - t0)
+            side = rec.side_index(topic, extras(s)) if s.extras else -1
+            rec.add_row(topic, t_loop_ns, row(s, tick, t_loop, t0, side), s.t_arrival_ns - t0)
 
     # -- events and commands ----------------------------------------------------------------
     def _device_event(self, i: int, kind: str, message: str, t_loop_ns: int,

@@ -22,6 +22,8 @@ nowhere else.
 
 from __future__ import annotations
 
+from typing import Any
+
 from interact.channels import (
     applied,
     events,
@@ -48,5 +50,16 @@ def channel_of(topic: str) -> Channel:
     raise KeyError(topic)
 
 
+def messages_of(topic: str, encoding: str, data: bytes, schema_data: bytes | None) -> list[Any]:
+    """The messages one MCAP message of ``topic`` holds (a topic of no channel of ours: its
+    one message, if its encoding is one we read); ValueError when they cannot be read."""
+    try:
+        channel = channel_of(topic)
+    except KeyError:
+        return [decode(encoding, data)]
+    return channel.messages(encoding, data, schema_data)
+
+
 __all__ = ["CHANNELS", "SCHEMA_ENCODING", "Channel", "applied", "channel_of", "decode",
-           "events", "feedback", "loop", "plot", "samples", "scene", "state", "transforms"]
+           "events", "feedback", "loop", "messages_of", "plot", "samples", "scene", "state",
+           "transforms"]

@@ -11,10 +11,37 @@ from typing import Any
 
 import numpy as np
 
-from interact.channels.base import INT, TICK, VEC3, Channel, T, record, schema
+from interact.channels.base import INT, TICK, VEC3, Channel, Rows, T, record, schema
 from interact.router import Applied
 
 IMPULSE = {**VEC3, "description": "N s, world frame: force x the step"}
+ROUTE, CHARACTER, NOTHING = range(3)  # what a row is: a route's entry, a character's, neither
+ROWS = Rows([("tick", "i8", ()), ("t", "f8", ()), ("entry", "u1", ()), ("index", "i4", ()),
+             ("character", "i4", ()), ("force", "f8", (3,)), ("point", "f8", (3,)),
+             ("torque", "f8", (3,)), ("impulse", "f8", (3,))])
+_ZERO = [0.0, 0.0, 0.0]
+
+
+def _from_rows(arr: np.ndarray, side: list[Any]) -> list[dict[str, Any]]:
+    """One message per tick: its rows, in order."""
+    out: list[dict[str, Any]] = []
+    cols = {k: arr[k].tolist() for k in arr.dtype.names}
+    for j in range(len(arr)):
+        tick = cols["tick"][j]
+        if not out or out[-1]["tick"] != tick:
+            out.append({"t": cols["t"][j], "tick": tick, "routes": [], "characters": []})
+        m, entry = out[-1], cols["entry"][j]
+        if entry == ROUTE:
+            m["routes"].append({"device": cols["index"][j], "character": cols["character"][j],
+                                "force": cols["force"][j], "point": cols["point"][j],
+                                "impulse": cols["impulse"][j]})
+        elif entry == CHARACTER:
+            m["characters"].append({"id": cols["index"][j], "force": cols["force"][j],
+                                    "point": cols["point"][j], "torque": cols["torque"][j],
+                                    "impulse": cols["impulse"][j]})
+    return out
+
+
 CHANNEL = Channel("/forces/applied", schema("interact.AppliedForces", {
     "t": T, "tick": TICK,
     "routes": {"type": "array", "items": record({
@@ -23,7 +50,7 @@ CHANNEL = Channel("/forces/applied", schema("interact.AppliedForces", {
     "characters": {"type": "array", "items": record({
         "id": INT, "force": VEC3, "point": VEC3, "torque": VEC3, "impulse": IMPULSE},
         ["id", "force", "point", "torque"])},
-}, ["t", "tick", "routes", "characters"]))
+}, ["t", "tick", "routes", "characters"]), ROWS, _from_rows)
 
 
 def message(a: Applied, tick: int, t: float) -> dict[str, Any]:
@@ -37,6 +64,21 @@ def message(a: Applied, tick: int, t: float) -> dict[str, Any]:
                         "point": rp[i], "impulse": rj[i]} for i in act],
             "characters": [{"id": c, "force": f[c], "point": p[c], "torque": tq[c],
                             "impulse": j[c]} for c in chars]}
+
+
+def rows(a: Applied, tick: int, t: float) -> list[tuple]:
+    """The tick's rows of :data:`ROWS`: one per active route and per character acted on
+    (one saying neither when nothing acts); they decode to :func:`message`'s dict."""
+    out = []
+    for i in np.flatnonzero(a.route_active).tolist():
+        f = a.route_force[i]
+        out.append((tick, t, ROUTE, i, int(a.route_character[i]), f.tolist(),
+                    a.route_point[i].tolist(), _ZERO, (f * a.dt).tolist()))
+    for c in np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist():
+        f = a.force[c]
+        out.append((tick, t, CHARACTER, c, c, f.tolist(), a.point[c].tolist(),
+                    a.torque[c].tolist(), (f * a.dt).tolist()))
+    return out or [(tick, t, NOTHING, -1, -1, _ZERO, _ZERO, _ZERO, _ZERO)]
 
 
 def character_forces(messages: Sequence[dict[str, Any]],

@@ -1,18 +1,29 @@
 """What every channel shares: the :class:`Channel` record, the schema building blocks, and the
-message encodings (the one place where bytes are chosen: JSON today).
+message encodings (the one place where bytes are chosen).
 
-A channel module (``samples``, ``applied``, ...) declares ``CHANNEL = Channel(topic, schema)``
-and the functions that turn the project's objects into messages and back. The recorder asks
-the channel for the bytes (:meth:`Channel.encode`), the reader for the message
-(:func:`decode`, by the encoding the file names, so files written before an encoding change
-still read).
+Two encodings. The loop's channels at tick rate (samples, applied forces, feedback, state)
+are written as batches of fixed-layout binary rows (:class:`Rows`, MCAP message encoding
+``interact-rows``): per tick the loop only appends a tuple, and every ``batch_ms`` (10 ms)
+the recorder packs each channel's rows in one message, so no JSON is encoded per message
+per tick. The layout is published in the file: each such channel's schema (JSON Schema of
+one decoded message, what replay, export and the tests see) carries ``x-interact-rows``,
+the rows' fields in order (name, little-endian numpy type, shape). A batch is
+
+    u32 n (little-endian) | n rows, packed (numpy.frombuffer(data[4:], layout)) | side
+
+where ``side``, when present, is a UTF-8 JSON array of the values that do not fit a fixed
+row (a sample's driver extras; a row names its entry by index, -1 for none). The rare
+channels (events, loop status) stay JSON, one message each. The reader decodes by the
+encoding the file names, with the layout the file publishes, so files written before
+(JSON only, ``interact-session/1``) still read.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable
+import struct
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,6 +31,9 @@ import numpy as np
 
 JSON_SCHEMA = "https://json-schema.org/draft/2020-12/schema"
 SCHEMA_ENCODING = "jsonschema"
+JSON = "json"
+ROWS_ENCODING = "interact-rows"
+ROWS_KEY = "x-interact-rows"
 
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
@@ -30,26 +44,71 @@ def _json_encode(message: dict[str, Any]) -> bytes:
 
 # message encoding name (as MCAP writes it) -> (encode, decode)
 ENCODINGS: dict[str, tuple[Callable[[dict[str, Any]], bytes], Callable[[bytes], Any]]] = {
-    "json": (_json_encode, json.loads),
+    JSON: (_json_encode, json.loads),
 }
 
 
 def decode(encoding: str, data: bytes) -> Any:
-    """A message as the file wrote it; ValueError when it cannot be read."""
+    """A JSON-encoded message as the file wrote it; ValueError when it cannot be read."""
     codec = ENCODINGS.get(encoding)
     if codec is None:
         raise ValueError(f"unknown message encoding {encoding!r}")
     return codec[1](data)
 
 
+class Rows:
+    """A binary row layout: ``fields`` are (name, numpy type such as ``i8``/``f8``/``u1``,
+    shape), packed little-endian in this order."""
+
+    def __init__(self, fields: Sequence[tuple[str, str, tuple[int, ...]]]) -> None:
+        self.fields = [(n, t, tuple(sh)) for n, t, sh in fields]
+        self.dtype = np.dtype([(n, "<" + t, sh) for n, t, sh in self.fields])
+
+    def describe(self) -> dict[str, Any]:
+        return {"byte_order": "little", "header": "u32 row count",
+                "side": "optional UTF-8 JSON array after the rows",
+                "fields": [{"name": n, "type": t, "shape": list(sh)}
+                           for n, t, sh in self.fields]}
+
+    @classmethod
+    def from_description(cls, d: dict[str, Any]) -> Rows:
+        return cls([(f["name"], f["type"], tuple(f["shape"])) for f in d["fields"]])
+
+    def pack(self, rows: Sequence[Any], side: Sequence[Any] = ()) -> bytes:
+        """``rows``: tuples in field order, or structured arrays of this layout."""
+        if len(rows) and isinstance(rows[0], np.ndarray):
+            arr = np.concatenate(rows) if len(rows) > 1 else rows[0]
+        else:
+            arr = np.array(rows, self.dtype)
+        return struct.pack("<I", len(arr)) + arr.tobytes() + (_dumps(list(side)).encode()
+                                                               if side else b"")
+
+    def unpack(self, data: bytes) -> tuple[np.ndarray, list[Any]]:
+        if len(data) < 4:
+            raise ValueError("a row batch shorter than its header")
+        (n,) = struct.unpack_from("<I", data)
+        end = 4 + n * self.dtype.itemsize
+        if len(data) < end:
+            raise ValueError("a row batch shorter than its rows")
+        arr = np.frombuffer(data, self.dtype, n, 4)
+        side = json.loads(data[end:]) if len(data) > end else []
+        return arr, side
+
+
 @dataclass(frozen=True)
 class Channel:
     """One topic of a recording (``{i}`` in it stands for a device index), its schema and
-    message encoding."""
+    message encoding: JSON, or binary rows (``rows`` and the channel's ``from_rows``, which
+    turns a decoded batch back into its messages)."""
 
     topic: str
     schema: dict[str, Any]
-    encoding: str = "json"
+    rows: Rows | None = None
+    from_rows: Callable[[np.ndarray, list[Any]], list[dict[str, Any]]] | None = None
+
+    @property
+    def encoding(self) -> str:
+        return JSON if self.rows is None else ROWS_ENCODING
 
     @property
     def title(self) -> str:
@@ -70,13 +129,35 @@ class Channel:
         return topic.startswith(head) and topic.endswith(tail) and mid.isdigit()
 
     def schema_data(self) -> bytes:
-        return json.dumps(self.schema).encode()
+        extra = {ROWS_KEY: self.rows.describe()} if self.rows is not None else {}
+        return json.dumps({**self.schema, **extra}).encode()
 
     def encode(self, message: dict[str, Any]) -> bytes:
-        return ENCODINGS[self.encoding][0](message)
+        """One message as JSON (the JSON channels, and any message as its schema says)."""
+        return _json_encode(message)
 
     def decode(self, data: bytes) -> Any:
-        return decode(self.encoding, data)
+        """One JSON message."""
+        return decode(JSON, data)
+
+    def messages(self, encoding: str, data: bytes, schema_data: bytes | None) -> list[Any]:
+        """The messages in one MCAP message of this channel, by the encoding and (for rows)
+        the layout the file names; ValueError when they cannot be read."""
+        if encoding != ROWS_ENCODING:
+            return [decode(encoding, data)]
+        if self.from_rows is None or not schema_data:
+            raise ValueError(f"{self.topic}: rows without a layout")
+        try:
+            layout = Rows.from_description(json.loads(schema_data)[ROWS_KEY])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{self.topic}: bad row layout: {exc}") from None
+        arr, side = layout.unpack(data)
+        return self.from_rows(arr, side)
+
+
+def nan_none(x: float) -> float | None:
+    """A float row field where NaN stands for None."""
+    return None if math.isnan(x) else x
 
 
 # -- schema building blocks -------------------------------------------------------------------

@@ -2,7 +2,9 @@
 
 Both timestamps (``t_arrival_ns`` on the loop's clock since the session started, the
 device's own ``t_device``), the tick that consumed it (what replay keys on), validity, the
-vectors of its kind, buttons, and the driver's extras. :func:`message` writes one,
+vectors of its kind, buttons, and the driver's extras. Recorded as binary rows
+(:func:`row`, every vector of every kind in one layout, the extras in the batch's side list);
+:func:`message` is the same sample as one JSON message (what a row decodes to), and
 :func:`sample` rebuilds the :class:`devices.samples.Sample` the loop saw.
 """
 
@@ -15,10 +17,52 @@ import numpy as np
 
 from common.errors import UserError
 from devices.samples import ForceSample, HandleSample, PoseSample, Sample
-from interact.channels.base import INT, STRING, VEC3, VEC4, Channel, jsonable, schema
+from interact.channels.base import (
+    INT,
+    STRING,
+    VEC3,
+    VEC4,
+    Channel,
+    Rows,
+    jsonable,
+    nan_none,
+    schema,
+)
 
 KINDS: dict[str, type[Sample]] = {"force": ForceSample, "pose": PoseSample,
                                   "handle": HandleSample}
+
+KIND_NAMES = list(KINDS)
+VECTORS = {"force": 3, "torque": 3, "position": 3, "orientation": 4, "velocity": 3,
+           "angular_velocity": 3, "force_command": 3}
+NO_BUTTONS = -1
+ROWS = Rows([("t_arrival_ns", "i8", ()), ("t_device", "f8", ()), ("tick", "i8", ()),
+             ("t_loop", "f8", ()), ("seq", "i8", ()), ("valid", "u1", ()), ("kind", "u1", ()),
+             ("buttons", "i8", ()), ("extras", "i4", ())]
+            + [(k, "f8", (n,)) for k, n in VECTORS.items()])
+_ABSENT = {k: [0.0] * n for k, n in VECTORS.items()}
+_ABSENT["orientation"] = [1.0, 0.0, 0.0, 0.0]
+
+
+def _from_rows(arr: np.ndarray, side: list[Any]) -> list[dict[str, Any]]:
+    out = []
+    cols = {k: arr[k].tolist() for k in arr.dtype.names}
+    for j in range(len(arr)):
+        kind = KIND_NAMES[cols["kind"][j]]
+        rel = cols["t_arrival_ns"][j]
+        d: dict[str, Any] = {"t": rel * 1e-9, "t_arrival_ns": rel,
+                             "t_device": nan_none(cols["t_device"][j]), "tick": cols["tick"][j],
+                             "t_loop": cols["t_loop"][j], "seq": cols["seq"][j],
+                             "valid": bool(cols["valid"][j]), "kind": kind}
+        for k in KINDS[kind].VECTORS:
+            d[k] = cols[k][j]
+        if cols["buttons"][j] != NO_BUTTONS:
+            d["buttons"] = cols["buttons"][j]
+        if cols["extras"][j] >= 0:
+            d["extras"] = side[cols["extras"][j]]
+        out.append(d)
+    return out
+
 
 CHANNEL = Channel("/devices/{i}/samples", schema("interact.DeviceSample", {
     "t": {"type": "number", "description": "arrival, seconds since the session started"},
@@ -34,7 +78,7 @@ CHANNEL = Channel("/devices/{i}/samples", schema("interact.DeviceSample", {
     "buttons": INT,
     "extras": {"type": "object", "description": "driver extras: status, invalid reason, raw "
                                                 "values, routing hints (character, point_body)"},
-}, ["t", "t_arrival_ns", "tick", "valid", "kind"]))
+}, ["t", "t_arrival_ns", "tick", "valid", "kind"]), ROWS, _from_rows)
 
 _PLAIN = (int, float, str, bool, type(None))
 
@@ -54,11 +98,27 @@ def message(s: Sample, tick: int | None, t_loop: float | None = None,
     if hasattr(s, "buttons"):
         d["buttons"] = s.buttons
     if s.extras:
-        ex = s.extras
-        flat = all(type(v) in _PLAIN for v in ex.values()) and all(
-            math.isfinite(v) for v in ex.values() if type(v) is float)
-        d["extras"] = ex if flat else jsonable(ex)
+        d["extras"] = extras(s)
     return d
+
+
+def extras(s: Sample) -> dict[str, Any]:
+    """The sample's extras as JSON values."""
+    ex = s.extras
+    flat = all(type(v) in _PLAIN for v in ex.values()) and all(
+        math.isfinite(v) for v in ex.values() if type(v) is float)
+    return ex if flat else jsonable(ex)
+
+
+def row(s: Sample, tick: int, t_loop: float, t0_ns: int, extras_index: int) -> tuple:
+    """The sample as a row of :data:`ROWS` (``extras_index``: its extras in the batch's side
+    list, -1 for none); decodes to :func:`message`'s dict."""
+    get = s.__getattribute__
+    vec = [get(k).tolist() if k in s.VECTORS else _ABSENT[k] for k in VECTORS]
+    td = s.t_device
+    return (s.t_arrival_ns - t0_ns, math.nan if td is None else td, tick, t_loop, s.seq,
+            s.valid, KIND_NAMES.index(s.kind), getattr(s, "buttons", NO_BUTTONS),
+            extras_index, *vec)
 
 
 def sample(d: dict[str, Any]) -> Sample:

@@ -1,5 +1,6 @@
 """Checks that any recording test can run: every message of every channel against the schema
-the channel module owns (and that the file carries), also in a file cut short."""
+the channel module owns (and that the file carries), also in a file cut short. A batch of
+rows counts each message it holds."""
 
 from __future__ import annotations
 
@@ -10,32 +11,38 @@ import jsonschema
 from mcap.records import Channel, Message, Schema
 
 from interact.channels import SCHEMA_ENCODING, channel_of
+from interact.channels.base import JSON, ROWS_KEY
 from interact.recorder import iter_records
 
 
 def validate_recording(path: Path) -> dict[str, int]:
-    """Validate every message of ``path`` against its channel's schema; messages per topic."""
+    """Validate every message of ``path`` against its channel's schema; messages per topic.
+    A channel is written in its own encoding, or (a file from before the rows) JSON."""
     counts: dict[str, int] = {}
-    channels: dict[int, tuple[str, object, jsonschema.Draft202012Validator]] = {}
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple] = {}
     for rec, cut in iter_records(path):
         if cut:
             break
-        if isinstance(rec, Channel):
+        if isinstance(rec, Schema):
+            schemas[rec.id] = rec
+        elif isinstance(rec, Channel):
             ours = channel_of(rec.topic)
-            assert rec.message_encoding == ours.encoding, rec.topic
+            assert rec.message_encoding in (ours.encoding, JSON), rec.topic
             jsonschema.Draft202012Validator.check_schema(ours.schema)
-            channels[rec.id] = (rec.topic, ours, jsonschema.Draft202012Validator(ours.schema))
+            channels[rec.id] = (rec, ours, jsonschema.Draft202012Validator(ours.schema))
         elif isinstance(rec, Message):
-            topic, ours, validator = channels[rec.channel_id]
-            errors = sorted(validator.iter_errors(ours.decode(rec.data)), key=str)
-            assert not errors, f"{topic} message {counts.get(topic, 0)}: {errors[0].message} " \
-                               f"at {list(errors[0].absolute_path)}"
-            counts[topic] = counts.get(topic, 0) + 1
+            ch, ours, validator = channels[rec.channel_id]
+            for m in ours.messages(ch.message_encoding, rec.data, schemas[ch.schema_id].data):
+                errors = sorted(validator.iter_errors(m), key=str)
+                assert not errors, f"{ch.topic} message {counts.get(ch.topic, 0)}: " \
+                                   f"{errors[0].message} at {list(errors[0].absolute_path)}"
+                counts[ch.topic] = counts.get(ch.topic, 0) + 1
     return counts
 
 
 def schemas_in_file(path: Path) -> dict[str, dict]:
-    """Topic -> the JSON schema the file carries for it."""
+    """Topic -> the JSON schema the file carries for it (without its row layout)."""
     schemas: dict[int, Schema] = {}
     out = {}
     for rec, cut in iter_records(path):
@@ -45,5 +52,7 @@ def schemas_in_file(path: Path) -> dict[str, dict]:
             assert rec.encoding == SCHEMA_ENCODING
             schemas[rec.id] = rec
         elif isinstance(rec, Channel):
-            out[rec.topic] = json.loads(schemas[rec.schema_id].data)
+            schema = json.loads(schemas[rec.schema_id].data)
+            schema.pop(ROWS_KEY, None)
+            out[rec.topic] = schema
     return out

@@ -12,13 +12,14 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from interact.channels import CHANNELS, applied, channel_of, events, samples, state
+from interact.channels import CHANNELS, applied, channel_of, events, feedback, samples, state
 from interact.export import export_csv
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
 from interact.session import run_session
 from interact.session_config import SessionOptions
 from interact.trajectories import trajectory_from_recording
+from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 from tests.interact.channel_checks import validate_recording
 
 OLD = Path(__file__).parent / "data" / "recorded_before_channels.mcap"
@@ -37,13 +38,38 @@ def test_every_topic_has_one_channel():
 
 
 def test_the_old_recording_validates_and_encodes_to_the_same_bytes():
-    """What the old code wrote is what the channel modules write: every message fits the
-    schema (no extra key, none missing), and decoding then encoding gives its bytes back."""
+    """What the old code wrote (JSON, one message each) is what the channel modules mean:
+    every message fits the schema (no extra key, none missing), and decoding then encoding
+    as JSON gives its bytes back; a batch of rows of the same messages decodes to them."""
     assert validate_recording(OLD) == OLD_COUNTS
     with OLD.open("rb") as f:
-        for _, channel, message in make_reader(f).iter_messages():
+        for schema, channel, message in make_reader(f).iter_messages():
             ours = channel_of(channel.topic)
-            assert ours.encode(ours.decode(message.data)) == message.data, channel.topic
+            decoded = ours.decode(message.data)
+            assert ours.encode(decoded) == message.data, channel.topic
+            if ours.rows is not None and channel.topic != "/forces/applied":  # no impulse
+                rows = _rows_of(ours, decoded)
+                data = ours.rows.pack(*rows)
+                assert ours.messages(ours.encoding, data, ours.schema_data()) == [decoded]
+
+
+def _rows_of(ours, m):
+    """The rows (and side list) the loop would have written for message ``m``."""
+    if ours is samples.CHANNEL:
+        s = samples.sample(m)
+        side = [samples.extras(s)] if s.extras else []
+        return [samples.row(s, m["tick"], m["t_loop"], 0, 0 if side else -1)], side
+    if ours is state.CHANNEL:
+        c = m["characters"]
+        st = CharacterState(
+            time=m["sim_time"], **{k: np.array([x[k] for x in c], float) for k in
+                                   ("r", "rdot", "theta", "theta_dot", "quat")},
+            rot=np.zeros((len(c), 3, 3)), omega=np.zeros((len(c), 3)),
+            state=np.array([STATE_NAMES.index(x["state"]) for x in c]),
+            behavior=np.array([BEHAVIOR_NAMES.index(x["behavior"]) for x in c]))
+        return [state.rows(st, m["tick"], m["t"])], []
+    return [feedback.row(m["tick"], m["t"], m["device"], m["force"], m["proxy"],
+                         m["coupled"])], []
 
 
 def test_the_old_recording_replays_identically(tmp_path):
