@@ -43,7 +43,7 @@ def test_the_old_recording_validates_and_encodes_to_the_same_bytes():
     as JSON gives its bytes back; a batch of rows of the same messages decodes to them."""
     assert validate_recording(OLD) == OLD_COUNTS
     with OLD.open("rb") as f:
-        for schema, channel, message in make_reader(f).iter_messages():
+        for _, channel, message in make_reader(f).iter_messages():
             ours = channel_of(channel.topic)
             decoded = ours.decode(message.data)
             assert ours.encode(decoded) == message.data, channel.topic
