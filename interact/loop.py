@@ -150,11 +150,16 @@ class LoopStats:
         self._rate_mark = (self.ticks, now_ns)
         return self.rate_hz
 
-    def summary(self) -> dict:
-        """Percentiles in µs over the ticks kept, plus the exact counters."""
+    def summary(self, last: int | None = None) -> dict:
+        """Percentiles in µs over the ticks kept (``last``: only the newest that many, what
+        the once-a-second status needs: a second's sort, not the whole ring's, on the loop's
+        thread), plus the exact counters."""
         n = min(self.ticks, len(self.lateness))
-        late = self.lateness[:n] / 1e3
-        per = self.period[:n]
+        if last is not None and last < n:
+            idx = np.arange(self.ticks - last, self.ticks) % len(self.lateness)
+            late, per = self.lateness[idx] / 1e3, self.period[idx]
+        else:
+            late, per = self.lateness[:n] / 1e3, self.period[:n]
         per = per[per >= 0] / 1e3
 
         def pct(a: np.ndarray, q: float) -> float:

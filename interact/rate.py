@@ -1,5 +1,8 @@
-"""What this machine can hold: the tick's cost, measured when ``interact run`` starts, and the
-rate ``--rate auto`` picks from it (the highest of 1000, 500 and 250 Hz that it holds).
+"""What this machine can hold: the tick's cost, and the rate ``--rate auto`` picks from it
+(the highest of 1000, 500 and 250 Hz that it holds). ``interact run --rate auto`` measures it
+before the session starts (:func:`measure_tick_cost`); at a fixed rate the live session
+measures its own first second of ticks (:func:`cost_of`) and says in one line when the rate
+is not held.
 
 The probe is the session's own tick (world, router, loop bookkeeping; no devices, no file)
 run on a simulated clock as fast as possible on the session's config and characters, so it
@@ -49,9 +52,16 @@ def measure_tick_cost(cfg: SimConfig, n_characters: int, ticks: int = PROBE_TICK
                           max_ticks=ticks + WARMUP_TICKS, source="tick cost probe")
     session = Session(opts, on_tick=on_tick)
     session.run()
-    st = session.stats
-    work = st.work[WARMUP_TICKS:st.worked] / 1e3
-    step = st.step[WARMUP_TICKS:st.worked] / 1e3
+    return cost_of(session.stats, WARMUP_TICKS)
+
+
+def cost_of(stats: Any, skip: int = 0) -> TickCost:
+    """The work of the ticks ``stats`` (interact.loop.LoopStats) kept, after ``skip``."""
+    n = min(stats.worked, len(stats.work))
+    work = stats.work[skip:n] / 1e3
+    step = stats.step[skip:n] / 1e3
+    if not len(work):
+        return TickCost(0.0, 0.0, 0.0)
     p50, p99 = np.percentile(work, (50, 99))
     return TickCost(round(float(p50), 1), round(float(p99), 1),
                     round(float(np.median(step)), 1))

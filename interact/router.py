@@ -48,6 +48,7 @@ from sim.state import CharacterState, heading_angle, heading_frame
 FRAMES = ("world", "body", "heading")
 WORLD, BODY, HEADING = range(3)
 DEFAULT_HOLD_S = 0.25
+_ZERO3 = np.zeros(3)
 _ROUTE_KEYS = ("character", "point", "h", "pos_deg", "frame", "hold_s", "torque")
 
 
@@ -211,11 +212,11 @@ class _Held:
     t_ns: int  # when it began (its arrival, on the loop clock)
     until_ns: float  # when its hold runs out (inf: never)
     frozen: np.ndarray | None = None  # (2, 3) heading frame of an impact, frozen at its start
+    key: tuple = ()  # samples with equal keys act alike: their impulses add before the frame
 
-    def key(self) -> tuple:
-        """Samples with equal keys act alike: their impulses add before the frame change."""
+    def __post_init__(self) -> None:
         where = ("w", id(self)) if self.pending is not None else tuple(self.point.tolist())
-        return self.frame, self.char, self.impact, where
+        self.key = self.frame, self.char, self.impact, where
 
     def acting_ns(self, a: int, b: int) -> int:
         """How long of [a, b) it acts (signed: negative when b < a)."""
@@ -267,6 +268,7 @@ class Router:
         self._geometry: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
+        self._ids = np.arange(n_characters)
 
     @property
     def active(self) -> np.ndarray:
@@ -350,9 +352,10 @@ class Router:
             elif "h" in ex:
                 point = surface_point(self.ch, float(ex["h"]),
                                       math.radians(float(ex.get("pos_deg", 0.0))))[0]
-        torque = np.asarray(getattr(s, "torque", np.zeros(3)), float)
-        if not (np.isfinite(force).all() and np.isfinite(torque).all()
-                and np.isfinite(point).all() and (pending is None or np.isfinite(pending).all())):
+        torque = np.asarray(getattr(s, "torque", _ZERO3), float)
+        # one sum: NaN and inf survive it (and a finite sum past 1e308 N is no force either)
+        total = float(force.sum() + torque.sum() + point.sum())
+        if not math.isfinite(total + (0.0 if pending is None else float(pending.sum()))):
             c.nonfinite += 1
             return None
         frozen = None
@@ -367,13 +370,13 @@ class Router:
         if ns == 0:
             return
         acc = self._acc[i]
-        k = h.key()
-        got = acc.get(k)
+        got = acc.get(h.key)
         if got is None:
-            acc[k] = [h, h.force * ns, h.torque * ns]
+            acc[h.key] = [h, h.force * ns, h.torque * ns if self.use_torque[i] else _ZERO3]
         else:
             got[1] = got[1] + h.force * ns
-            got[2] = got[2] + h.torque * ns
+            if self.use_torque[i]:
+                got[2] = got[2] + h.torque * ns
 
     def _advance(self, i: int) -> None:
         """Integrate the held sample to the end of this step; let go of an expired one."""
@@ -399,15 +402,15 @@ class Router:
     def apply(self, world: Any, state: CharacterState) -> Applied | None:
         """Hand this step its forces (each route's impulse / dt) on ``world``; None when
         nothing acts (and nothing did)."""
-        r = len(self.routes)
         pieces: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
-        for i in range(r):
-            self._advance(i)
-            acc = self._acc[i]
+        per_ns = 1.0 / self.dt_ns
+        for i, acc in enumerate(self._acc):
+            if self.held[i] is not None:
+                self._advance(i)
             if not acc:
                 continue
             for h, f_ns, tq_ns in acc.values():
-                piece = self._world_piece(i, h, f_ns / self.dt_ns, tq_ns / self.dt_ns, state)
+                piece = self._world_piece(i, h, f_ns * per_ns, tq_ns * per_ns, state)
                 if piece is not None:
                     pieces.append(piece)
             acc.clear()
@@ -423,7 +426,7 @@ class Router:
                      state: CharacterState) -> tuple | None:
         """(route, character, force, point, torque) in the world, or None (not finite,
         or nothing acting)."""
-        if not (f.any() or (self.use_torque[i] and t0.any())):
+        if not (np.count_nonzero(f) or (self.use_torque[i] and np.count_nonzero(t0))):
             return None
         ci = h.char
         rot = state.rot[ci]
@@ -448,10 +451,10 @@ class Router:
         else:
             tq = t0
         p = state.r[ci] + rot @ h.point
-        if not (np.isfinite(f).all() and np.isfinite(p).all() and np.isfinite(tq).all()):
+        if not math.isfinite(float(f.sum() + p.sum() + tq.sum())):
             self.counters[i].nonfinite += 1
             return None
-        return i, ci, f, p, (tq if self.use_torque[i] else np.zeros(3))
+        return i, ci, f, p, tq
 
     def _load(self, world: Any, state: CharacterState, pieces: list[tuple]) -> Applied:
         """Sum the pieces per route (for the record) and per character (for the world): the
@@ -464,13 +467,17 @@ class Router:
             route_f[i] = route_f[i] + f if ok[i] else f
             route_p[i] = p
             ok[i] = True
+        force = np.zeros((n, 3))
+        point = np.zeros((n, 3))
+        torque = np.zeros((n, 3))
+        if len({pc[1] for pc in pieces}) == len(pieces):  # one push per character
+            for _, c, f, p, tq in pieces:
+                force[c], point[c], torque[c] = f, p, tq
+            return self._hand(world, route_f, route_p, ok, force, point, torque)
         chars = np.array([pc[1] for pc in pieces], np.int64)
         f_w = np.array([pc[2] for pc in pieces])
         p_w = np.array([pc[3] for pc in pieces])
         tq_w = np.array([pc[4] for pc in pieces])
-        force = np.zeros((n, 3))
-        point = np.zeros((n, 3))
-        torque = np.zeros((n, 3))
         np.add.at(force, chars, f_w)
         np.add.at(torque, chars, tq_w)
         counts = np.bincount(chars, minlength=n)
@@ -485,7 +492,13 @@ class Router:
             rc = state.r[c]
             torque[c] += (np.cross(p_w[mine] - rc, f_w[mine]).sum(axis=0)
                           - np.cross(point[c] - rc, force[c]))
-        ids = np.arange(n)
+        return self._hand(world, route_f, route_p, ok, force, point, torque)
+
+    def _hand(self, world: Any, route_f: np.ndarray, route_p: np.ndarray, ok: np.ndarray,
+              force: np.ndarray, point: np.ndarray, torque: np.ndarray) -> Applied:
+        """Hand the world every character's force, point and couple (all of them: what
+        acted before and not now is replaced by zero)."""
+        ids = self._ids
         world.set_external_force(ids, force, point)
         world.set_external_torque(ids, torque)
         self._world_loaded = True

@@ -47,6 +47,7 @@ from interact.haptics import HapticLink
 from interact.last_push import LastPush
 from interact.live_config import command_text, read_config_text
 from interact.loop import LoopStats, Pacer, Realtime
+from interact.rate import advice, cost_of
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Router
 from interact.session_config import DeviceEntry, SessionOptions, session_coupling
@@ -129,9 +130,12 @@ class Session:
     def __init__(self, opts: SessionOptions, *, snapshot: Any = None, commands: Any = None,
                  on_sample: Callable[[CharacterState, Applied | None], None] | None = None,
                  on_status: Callable[[dict[str, Any]], None] | None = None,
-                 on_tick: Callable[[Session], None] | None = None) -> None:
+                 on_tick: Callable[[Session], None] | None = None,
+                 on_advice: Callable[[str], None] | None = None) -> None:
         """``on_sample`` sees the state at the trajectory rate (and at the start);
-        ``on_status`` the loop status once a second; ``on_tick`` the session each tick."""
+        ``on_status`` the loop status once a second; ``on_tick`` the session each tick;
+        ``on_advice`` one line after the first second of a paced session whose ticks cost
+        more than its rate holds (interact.rate)."""
         if opts.clock not in ("wall", "sim"):
             raise ValueError("clock must be 'wall' or 'sim'")
         if opts.clock == "wall" and opts.speed != 1.0:
@@ -146,6 +150,7 @@ class Session:
         self.trajectory_every = max(1, round(1.0 / (opts.trajectory_rate_hz * opts.sim.world.dt)))
         self.on_status = on_status
         self.on_tick = on_tick
+        self.on_advice = on_advice
         self.dt = opts.sim.world.dt
         self.dt_ns = round(self.dt * 1e9)
         self.clock: Any = devices.SimClock(0) if opts.clock == "sim" else devices.WallClock()
@@ -697,13 +702,18 @@ class Session:
 
     def _status(self, now_ns: int, t_loop_ns: int) -> None:
         self.stats.update_rate(now_ns)
+        window = max(1, round(self.stats.rate_window_s * 1e9 / self.stats.period_ns))
         summary = channels.loop.message(
-            self.stats.summary(), self._device_status(self.stats.rate_window_s),
+            self.stats.summary(last=window), self._device_status(self.stats.rate_window_s),
             t_loop_ns * 1e-9, self.tick, self.world.time)
         if self.recorder is not None:
             self.recorder.write(LOOP, t_loop_ns, summary)
         if self.on_status is not None:
             self.on_status(summary)
+        if self._last_status is None and self.on_advice is not None:
+            line = advice(cost_of(self.stats), 1.0 / self.dt)
+            if line:
+                self.on_advice(line)
         self._last_status = summary
 
     def _publish(self, running: bool = True) -> None:

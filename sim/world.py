@@ -9,6 +9,7 @@ MuJoCo's, so identical inputs give identical trajectories.
 from __future__ import annotations
 
 import copy
+import math
 import time
 from dataclasses import dataclass, replace
 from typing import Any
@@ -137,7 +138,7 @@ class World:
         Non-finite values are refused here so that they never reach MuJoCo."""
         force = np.asarray(force, dtype=float).reshape(-1, 3)
         point = np.asarray(point, dtype=float).reshape(-1, 3)
-        if not (np.isfinite(force).all() and np.isfinite(point).all()):
+        if not math.isfinite(float(force.sum() + point.sum())):  # NaN and inf survive a sum
             raise ValueError("external force or point is not finite")
         self.held_force[ids] = force
         self.held_point[ids] = point
@@ -146,7 +147,7 @@ class World:
         """Hold a pure torque (K, 3) (world frame, N m) on characters ``ids`` until changed:
         the part of a combined wrench that no single force at a point can carry."""
         torque = np.asarray(torque, dtype=float).reshape(-1, 3)
-        if not np.isfinite(torque).all():
+        if not math.isfinite(float(torque.sum())):
             raise ValueError("external torque is not finite")
         self.held_torque[ids] = torque
 

@@ -67,18 +67,18 @@ def message(a: Applied, tick: int, t: float) -> dict[str, Any]:
 
 
 def rows(a: Applied, tick: int, t: float) -> list[tuple]:
-    """The tick's rows of :data:`ROWS`: one per active route and per character acted on
+    """The tick's flat rows of :data:`ROWS`: one per active route and per character acted on
     (one saying neither when nothing acts); they decode to :func:`message`'s dict."""
     out = []
     for i in np.flatnonzero(a.route_active).tolist():
         f = a.route_force[i]
-        out.append((tick, t, ROUTE, i, int(a.route_character[i]), f.tolist(),
-                    a.route_point[i].tolist(), _ZERO, (f * a.dt).tolist()))
+        out.append((tick, t, ROUTE, i, int(a.route_character[i]), *f.tolist(),
+                    *a.route_point[i].tolist(), *_ZERO, *(f * a.dt).tolist()))
     for c in np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist():
         f = a.force[c]
-        out.append((tick, t, CHARACTER, c, c, f.tolist(), a.point[c].tolist(),
-                    a.torque[c].tolist(), (f * a.dt).tolist()))
-    return out or [(tick, t, NOTHING, -1, -1, _ZERO, _ZERO, _ZERO, _ZERO)]
+        out.append((tick, t, CHARACTER, c, c, *f.tolist(), *a.point[c].tolist(),
+                    *a.torque[c].tolist(), *(f * a.dt).tolist()))
+    return out or [(tick, t, NOTHING, -1, -1, *_ZERO, *_ZERO, *_ZERO, *_ZERO)]
 
 
 def character_forces(messages: Sequence[dict[str, Any]],

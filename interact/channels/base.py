@@ -34,6 +34,7 @@ SCHEMA_ENCODING = "jsonschema"
 JSON = "json"
 ROWS_ENCODING = "interact-rows"
 ROWS_KEY = "x-interact-rows"
+_STRUCT = {"i8": "q", "i4": "i", "u1": "B", "f8": "d"}  # the row types and their struct codes
 
 _dumps = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
 
@@ -63,6 +64,10 @@ class Rows:
     def __init__(self, fields: Sequence[tuple[str, str, tuple[int, ...]]]) -> None:
         self.fields = [(n, t, tuple(sh)) for n, t, sh in fields]
         self.dtype = np.dtype([(n, "<" + t, sh) for n, t, sh in self.fields])
+        # the same packed layout for a flat tuple of scalars (what the loop appends)
+        self.struct = struct.Struct("<" + "".join(_STRUCT[t] * int(np.prod(sh))
+                                                  for _, t, sh in self.fields))
+        assert self.struct.size == self.dtype.itemsize
 
     def describe(self) -> dict[str, Any]:
         return {"byte_order": "little", "header": "u32 row count",
@@ -75,13 +80,15 @@ class Rows:
         return cls([(f["name"], f["type"], tuple(f["shape"])) for f in d["fields"]])
 
     def pack(self, rows: Sequence[Any], side: Sequence[Any] = ()) -> bytes:
-        """``rows``: tuples in field order, or structured arrays of this layout."""
+        """``rows``: flat tuples of scalars in field order (a shaped field's values one by
+        one), or structured arrays of this layout."""
         if len(rows) and isinstance(rows[0], np.ndarray):
             arr = np.concatenate(rows) if len(rows) > 1 else rows[0]
+            n, body = len(arr), arr.tobytes()
         else:
-            arr = np.array(rows, self.dtype)
-        return struct.pack("<I", len(arr)) + arr.tobytes() + (_dumps(list(side)).encode()
-                                                               if side else b"")
+            pack = self.struct.pack
+            n, body = len(rows), b"".join([pack(*r) for r in rows])
+        return struct.pack("<I", n) + body + (_dumps(list(side)).encode() if side else b"")
 
     def unpack(self, data: bytes) -> tuple[np.ndarray, list[Any]]:
         if len(data) < 4:

@@ -36,5 +36,5 @@ def message(tick: int, t: float, device: int, force: list[float], proxy: list[fl
 
 def row(tick: int, t: float, device: int, force: list[float], proxy: list[float],
         coupled: bool) -> tuple:
-    """The command as a row of :data:`ROWS` (decodes to :func:`message`'s dict)."""
-    return tick, t, device, force, proxy, coupled
+    """The command as a flat row of :data:`ROWS` (decodes to :func:`message`'s dict)."""
+    return (tick, t, device, *force, *proxy, coupled)

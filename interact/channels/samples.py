@@ -42,6 +42,7 @@ ROWS = Rows([("t_arrival_ns", "i8", ()), ("t_device", "f8", ()), ("tick", "i8", 
             + [(k, "f8", (n,)) for k, n in VECTORS.items()])
 _ABSENT = {k: [0.0] * n for k, n in VECTORS.items()}
 _ABSENT["orientation"] = [1.0, 0.0, 0.0, 0.0]
+_KIND_CODE = {k: i for i, k in enumerate(KIND_NAMES)}
 
 
 def _from_rows(arr: np.ndarray, side: list[Any]) -> list[dict[str, Any]]:
@@ -111,14 +112,15 @@ def extras(s: Sample) -> dict[str, Any]:
 
 
 def row(s: Sample, tick: int, t_loop: float, t0_ns: int, extras_index: int) -> tuple:
-    """The sample as a row of :data:`ROWS` (``extras_index``: its extras in the batch's side
-    list, -1 for none); decodes to :func:`message`'s dict."""
-    get = s.__getattribute__
-    vec = [get(k).tolist() if k in s.VECTORS else _ABSENT[k] for k in VECTORS]
+    """The sample as a flat row of :data:`ROWS` (``extras_index``: its extras in the batch's
+    side list, -1 for none); decodes to :func:`message`'s dict."""
     td = s.t_device
-    return (s.t_arrival_ns - t0_ns, math.nan if td is None else td, tick, t_loop, s.seq,
-            s.valid, KIND_NAMES.index(s.kind), getattr(s, "buttons", NO_BUTTONS),
-            extras_index, *vec)
+    out = [s.t_arrival_ns - t0_ns, math.nan if td is None else td, tick, t_loop, s.seq,
+           s.valid, _KIND_CODE[s.kind], getattr(s, "buttons", NO_BUTTONS), extras_index]
+    mine = s.VECTORS
+    for k in VECTORS:
+        out += getattr(s, k).tolist() if k in mine else _ABSENT[k]
+    return tuple(out)
 
 
 def sample(d: dict[str, Any]) -> Sample:

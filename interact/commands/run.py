@@ -143,9 +143,9 @@ def run(args: argparse.Namespace) -> int:
     cfg, sess, tables = load_session_config(args.config)
     loop, rec, rate = loop_settings(sess)
     cfg = with_rate(cfg, (None if args.rate == "auto" else args.rate) or rate)
-    rate_choice = {} if args.sim_clock else _hold_rate(cfg, args.characters, args.rate,
-                                                       args.quiet)
-    if rate_choice:
+    rate_choice = {}
+    if args.rate == "auto" and not args.sim_clock:
+        rate_choice = _auto_rate(cfg, args.characters, args.quiet)
         cfg = with_rate(cfg, rate_choice["rate_hz"])
     if args.no_realtime:
         loop = replace(loop, realtime=False)
@@ -164,23 +164,21 @@ def run(args: argparse.Namespace) -> int:
         return finish(run_video(opts, args.video, args.keyframes), args.quiet)
     if not args.headless and display_available() and not args.sim_clock:
         return finish(run_windowed(opts, keyframes=args.keyframes), args.quiet)
-    return finish(run_session(opts, on_status=status_printer(args.quiet, 1.0 / cfg.world.dt)),
-                  args.quiet)
+    return finish(run_session(opts, on_status=status_printer(args.quiet, 1.0 / cfg.world.dt),
+                              on_advice=None if args.quiet else _say), args.quiet)
 
 
-def _hold_rate(cfg, n: int, asked: float | str | None, quiet: bool) -> dict[str, Any]:
-    """Measure this machine's tick; say in one line when the rate cannot be held; with
-    ``--rate auto`` pick the rate. What was measured and chosen goes in the recording."""
-    from interact.rate import advice, auto_rate, measure_tick_cost
+def _say(line: str) -> None:
+    print(f"interact: {line}", file=sys.stderr, flush=True)
+
+
+def _auto_rate(cfg, n: int, quiet: bool) -> dict[str, Any]:
+    """``--rate auto``: measure this machine's tick, pick the rate; what was measured and
+    chosen goes in the recording."""
+    from interact.rate import auto_rate, measure_tick_cost
 
     cost = measure_tick_cost(cfg, n)
-    hz = auto_rate(cost) if asked == "auto" else 1.0 / cfg.world.dt
-    if asked == "auto":
-        if not quiet:
-            print(f"interact: --rate auto: {hz:.0f} Hz (a tick costs {cost.p99_us:.0f} us p99 "
-                  "here)", file=sys.stderr)
-    else:
-        line = advice(cost, hz)
-        if line:
-            print(f"interact: {line}", file=sys.stderr)
-    return {"asked": asked or "config", "rate_hz": hz, "tick_cost": cost.as_dict()}
+    hz = auto_rate(cost)
+    if not quiet:
+        _say(f"--rate auto: {hz:.0f} Hz (a tick costs {cost.p99_us:.0f} us p99 here)")
+    return {"asked": "auto", "rate_hz": hz, "tick_cost": cost.as_dict()}

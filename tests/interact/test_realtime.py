@@ -114,6 +114,16 @@ def test_rate_auto_picks_a_lower_rate_when_the_tick_is_inflated(cfg):
     assert advice(TickCost(100.0, 200.0, 5.0), 1000.0) is None
 
 
+def test_a_live_session_says_when_its_rate_is_not_held(cfg):
+    """At a fixed rate the session measures its own first second of ticks: inflated by the
+    hook past 1 kHz, it says so once, in one line that offers --rate auto."""
+    said = []
+    opts = SessionOptions(sim=cfg, clock="wall", duration=2.2)
+    Session(opts, on_tick=lambda s: time.sleep(0.0013), on_advice=said.append).run()
+    assert len(said) == 1 and said[0].startswith("this machine cannot hold 1000 Hz")
+    assert "--rate auto would pick 250 Hz" in said[0] or "even 250 Hz" in said[0]
+
+
 def test_rate_auto_is_recorded_and_replayed_at(tmp_path, cli):
     rec_path = tmp_path / "auto.mcap"
     r = cli("run", "--headless", "--rate", "auto", "--duration", "1.5", "--record", rec_path,
