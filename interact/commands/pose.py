@@ -38,8 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "character's world positions (y up, metres) of every joint, heel, toe tip and "
                    "hand tip after the display layers, and which limbs are planted; prints the "
                    "floor, float and foot-slide figures")
-    p.add_argument("--fps", type=float, metavar="FPS", help="with --positions: frames at this "
-                   "rate (default: at every sample of the trajectory)")
+    p.add_argument("--fps", type=float, metavar="FPS", help="with --positions: frames per second "
+                   "(default: at every sample of the trajectory)")
     p.add_argument("--raw", action="store_true", help="with --positions: without the display "
                    "layers (the keyframe pose hung from the rigid body, as before them)")
     p.add_argument("--display", metavar="FILE", help="display layers config "

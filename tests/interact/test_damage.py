@@ -32,6 +32,17 @@ def _flipped(src, dst, byte: int, bit: int) -> None:
     dst.write_bytes(bytes(data))
 
 
+def _inside_a_chunk(path) -> int:
+    """A byte in the middle of the middle chunk's data (chunk boundaries follow the wall
+    clock's 50 ms flushes, so the file's middle byte may fall in a message index instead)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    c = chunks[len(chunks) // 2]
+    return c.chunk_start_offset + c.chunk_length // 2
+
+
 def _same(a, b) -> bool:
     return a.messages == b.messages and a.metadata == b.metadata and a.truncated == b.truncated
 
@@ -68,7 +79,7 @@ def test_a_bad_chunk_is_skipped_the_rest_read_and_its_time_range_said(recording,
                                                                        capsys):
     orig = read_recording(recording)
     bad = tmp_path / "bad.mcap"
-    _flipped(recording, bad, recording.stat().st_size // 2, 3)  # inside a chunk's data
+    _flipped(recording, bad, _inside_a_chunk(recording), 3)
     got = read_recording(bad)
     assert len(got.damage) == 1
     assert "fails its CRC" in got.damage[0] or "does not decompress" in got.damage[0]
@@ -76,7 +87,10 @@ def test_a_bad_chunk_is_skipped_the_rest_read_and_its_time_range_said(recording,
     assert 0 < t0 < t1 < 2.0
     state, ref = got.topic("/characters/state"), orig.topic("/characters/state")
     assert 0 < len(ref) - len(state) < 20  # one chunk of ~50 ms lost, the rest intact
-    assert [m for m in ref if not t0 < m["t"] < t1] == state
+    assert [m for m in ref if m in state] == state  # the rest intact, in order
+    # what was lost lies at the range said (consecutive chunks may overlap by a few ms of
+    # log time, so the range's ends are not a strict cut)
+    assert all(t0 - 0.05 <= m["t"] <= t1 + 0.05 for m in ref if m not in state)
     # replay and export refuse it, naming the damage and the time lost ...
     for argv in (["replay", str(bad), "--as-fast-as-possible", "--headless", "--quiet"],
                  ["export", str(bad), "--csv", str(tmp_path / "csv")]):
