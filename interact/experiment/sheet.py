@@ -36,18 +36,30 @@ def key_frame_times(rec: TrialRecord) -> np.ndarray:
     return np.clip(np.sort(times), h.t[0], h.t[-1])
 
 
-def trajectory(rec: TrialRecord):
-    """The trial as a one-character :class:`render.trajectory.Trajectory`, with its push
-    (the display layers flinch at it; the sheet draws no arrow: a viewer of the experiment
-    does not see the push either)."""
+def trajectory(recs: Sequence[TrialRecord]):
+    """The trials side by side as one :class:`render.trajectory.Trajectory` (each held at
+    its last frame once it is over), with their pushes: the display layers flinch at them,
+    and pose every trial in one vectorised pass. (The sheet draws no arrow: a viewer of the
+    experiment does not see the push either.)"""
     from render.trajectory import Trajectory
 
-    h = rec.hidden
-    states = np.array([[STATE_NAMES[s]] for s in h.state], dtype=object)
-    behaviors = np.array([[BEHAVIOR_NAMES[b]] for b in h.behavior], dtype=object)
-    return Trajectory(h.t, np.arange(1), h.r[:, None], h.quat[:, None], h.rdot[:, None],
-                      h.theta[:, None], h.force[:, None], h.point[:, None], states, behaviors,
-                      source=f"seed {rec.spec.seed} {rec.spec.condition.label}")
+    longest = max(len(r.hidden.t) for r in recs)
+
+    def held(name: str, after=None) -> np.ndarray:
+        cols = []
+        for rec in recs:
+            x = getattr(rec.hidden, name)
+            tail = np.repeat(x[-1:] if after is None else np.full_like(x[-1:], after),
+                             longest - len(x), axis=0)
+            cols.append(np.concatenate([x, tail]))
+        return np.stack(cols, axis=1)
+
+    t = next(r.hidden.t for r in recs if len(r.hidden.t) == longest)
+    states = np.asarray(STATE_NAMES, dtype=object)[held("state")]
+    behaviors = np.asarray(BEHAVIOR_NAMES, dtype=object)[held("behavior")]
+    return Trajectory(t, np.arange(len(recs)), held("r"), held("quat"), held("rdot"),
+                      held("theta"), held("force", 0.0), held("point", 0.0), states, behaviors,
+                      source="the patterns' representatives")
 
 
 def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Path) -> Path:
@@ -56,7 +68,7 @@ def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Pat
 
     from render.camera import Camera
     from render.offscreen import Offscreen
-    from render.snapshot import KeyframePoser, SceneBuilder
+    from render.snapshot import KeyframePoser, SceneBuilder, Snapshot
     from render.trajectory import aim_camera, posed
 
     rows = math.ceil(len(groups) / PER_ROW)
@@ -64,32 +76,40 @@ def contact_sheet(groups: Sequence[tuple[str, int, TrialRecord]], out: str | Pat
     sheet = Image.new("RGB", (PER_ROW * cell_w, max(rows, 1) * cell_h), BACKGROUND)
     draw = ImageDraw.Draw(sheet)
     font = ImageFont.load_default()
+    if not groups:
+        sheet.save(out)
+        return Path(out)
+    recs = [rec for _, _, rec in groups]
+    times = [key_frame_times(rec) for rec in recs]
+    everyone = trajectory(recs)
+    poser = KeyframePoser(recs[0].seen.keyframes)
+    builder = SceneBuilder(skeleton=poser.skeleton)
+    when = np.unique(np.concatenate(times))
+    cameras = []
+    for k, rec in enumerate(recs):  # from the character's front-left, whichever way it faced
+        camera = Camera(azimuth=-rec.spec.heading + math.radians(70.0),
+                        elevation=math.radians(15.0))
+        cameras.append((camera, aim_camera(camera, trajectory([rec]), times[k])))
+    for k, (label, count, rec) in enumerate(groups):
+        x0, y0 = (k % PER_ROW) * cell_w, (k // PER_ROW) * cell_h
+        draw.text((x0 + 6, y0 + 3), _fit(f"#{k + 1} ({count} trials): {label}", draw,
+                                        font, cell_w - 12), fill=TEXT, font=font)
+        draw.text((x0 + 6, y0 + 18), f"shown: {rec.spec.condition.label}, seed {rec.spec.seed}",
+                  fill=(170, 200, 255), font=font)
     with Offscreen(TILE, samples=4) as off:
-        for k, (label, count, rec) in enumerate(groups):
-            x0, y0 = (k % PER_ROW) * cell_w, (k // PER_ROW) * cell_h
-            spec = rec.spec
-            draw.text((x0 + 6, y0 + 3), _fit(f"#{k + 1} ({count} trials): {label}", draw,
-                                            font, cell_w - 12), fill=TEXT, font=font)
-            draw.text((x0 + 6, y0 + 18), f"shown: {spec.condition.label}, seed {spec.seed}",
-                      fill=(170, 200, 255), font=font)
-            traj = trajectory(rec)
-            times = key_frame_times(rec)
-            # from the character's front-left, whichever way it faced
-            camera = Camera(azimuth=-spec.heading + math.radians(70.0),
-                            elevation=math.radians(15.0))
-            targets = aim_camera(camera, traj, times)
-            poser = KeyframePoser(rec.seen.keyframes)
-            builder = SceneBuilder(skeleton=poser.skeleton)
-            for j, (snap, target) in enumerate(zip(posed(traj, times, poser), targets,
-                                                   strict=True)):
-                camera.target = target
-                snap.force = snap.point = snap.arrows = None  # the push is not shown
-                image = off.render(builder.build(snap, hud=[]), camera)
-                tile = Image.fromarray(image)
-                ImageDraw.Draw(tile).text((4, TILE[1] - 14),
-                                          f"{snap.t - spec.push_time:+.1f} s", fill=TEXT,
-                                          font=font)
-                sheet.paste(tile, (x0 + j * TILE[0], y0 + HEADER))
+        for snap in posed(everyone, when, poser):
+            for k, rec in enumerate(recs):
+                for j in np.flatnonzero(np.isclose(times[k], snap.t)):
+                    camera, targets = cameras[k]
+                    camera.target = targets[j]
+                    one = Snapshot(t=snap.t, r=snap.r[k:k + 1], quat=snap.quat[k:k + 1],
+                                   pose=snap.pose.take([k]))  # the push is not shown
+                    tile = Image.fromarray(off.render(builder.build(one, hud=[]), camera))
+                    ImageDraw.Draw(tile).text((4, TILE[1] - 14),
+                                              f"{snap.t - rec.spec.push_time:+.1f} s",
+                                              fill=TEXT, font=font)
+                    x0, y0 = (k % PER_ROW) * cell_w, (k // PER_ROW) * cell_h
+                    sheet.paste(tile, (x0 + j * TILE[0], y0 + HEADER))
     out = Path(out)
     sheet.save(out)
     return out
