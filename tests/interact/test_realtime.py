@@ -94,9 +94,10 @@ def test_a_backlog_after_a_50_ms_stall_is_consumed_in_one_tick(tmp_path, cfg):
     impulse = after[0]["routes"][0]["impulse"][2]
     mine = [s for s in rows if s["tick"] == stall_at]
     span = (mine[-1]["t_arrival_ns"] - mine[0]["t_arrival_ns"]) * 1e-9
-    # the backlog's impulse, in one step (give or take the few ms of the held force that
-    # the ticks before had already applied ahead of the samples' arrival stamps)
-    assert abs(impulse + 20 * span) < 20 * 0.005
+    # the backlog's impulse (~1 N s, fifty ticks' worth) in one step, give or take the held
+    # force that catch-up ticks before had applied ahead of the samples' arrival stamps (at
+    # most max_catchup = 10 ticks of it)
+    assert abs(impulse + 20 * span) < 20 * 0.012
 
 
 def test_rate_auto_picks_a_lower_rate_when_the_tick_is_inflated(cfg):
