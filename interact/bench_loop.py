@@ -10,7 +10,8 @@ window draws.
 Device-to-world latency: every 10 ms this process writes one Bota frame whose Fx, Fy carry a
 probe number and notes ``perf_counter_ns`` just before the write; the recording says at which tick
 the sample carrying that number was consumed and applied (its start time, on the same
-monotonic clock via the session's ``t0_perf_ns``). Latency = tick start − write time.
+monotonic clock via the session's ``t0_perf_ns``). Latency = tick start − write time; the
+loop's share of it is the tick start − the sample's arrival stamp (the reader thread's).
 
 The table (not ``--json``) adds the machine's timer floor: the same pacing with no work.
 """
@@ -114,17 +115,19 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
     rec = read_recording(record)
     started = next(e for e in rec.topic(events.CHANNEL.topic) if e["kind"] == "started")
     t0 = int(started["t0_perf_ns"])
-    lat = []
+    lat, queued = [], []
     for s in rec.topic(samples.CHANNEL.topic_of(0)):
         fx, fy = s["force"][0], s["force"][1]
         if s["valid"] and fx >= PROBE_BASE:
             probe = round(fx - PROBE_BASE) + 1000 * round(fy)
             if probe in writes:
                 lat.append((t0 + round(s["t_loop"] * 1e9) - writes[probe]) / 1e3)
+                queued.append((round(s["t_loop"] * 1e9) - s["t_arrival_ns"]) / 1e3)
     Path(record).unlink(missing_ok=True)
     Path(tmp).rmdir()
     lp = result.loop
     lat_a = np.array(lat) if lat else np.zeros(1)
+    queued_a = np.array(queued) if queued else np.zeros(1)
     out = {
         "period_us": lp["period_us"],
         "lateness_us": {"p99": lp["lateness_us"]["p99"]},
@@ -132,6 +135,10 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
         "dropped": lp["dropped"],
         "device_latency_us": {"p50": round(float(np.percentile(lat_a, 50)), 1),
                               "p99": round(float(np.percentile(lat_a, 99)), 1)},
+        # the loop's share of it: from the sample's arrival (the reader thread's stamp) to
+        # the start of the tick that applied it
+        "arrival_to_tick_us": {"p50": round(float(np.percentile(queued_a, 50)), 1),
+                               "p99": round(float(np.percentile(queued_a, 99)), 1)},
         # the tick's own work, beside the bare mj_step timed inside the same ticks
         "tick_work_us": {k: lp["tick_work_us"][k] for k in ("p50", "p99")},
         "mujoco_step_us": {k: lp["mujoco_step_us"][k] for k in ("p50", "p99")},
@@ -185,7 +192,9 @@ def format_table(result: dict) -> str:
                      f"{m['p50']:>12.1f} {m['p99']:>6.1f}")
     for name in ("idle", "rendering"):
         r = result[name]
-        w, m = r["tick_work_us"], r["mujoco_step_us"]
+        w, m, q = r["tick_work_us"], r["mujoco_step_us"], r["arrival_to_tick_us"]
+        lines.append(f"{name}: device -> world of which arrival -> tick (the loop's share) "
+                     f"p50 {q['p50']:.0f} us, p99 {q['p99']:.0f} us")
         if m["p50"] > 0:
             lines.append(f"{name}: tick work p50 {w['p50'] / m['p50']:.1f}x, p99 "
                          f"{w['p99'] / m['p50']:.1f}x the bare mj_step p50 of the same ticks")

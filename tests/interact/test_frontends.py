@@ -57,7 +57,8 @@ def test_bench_loop_json(repo):
     assert set(result) == {"idle", "rendering"}
     for run in result.values():
         assert set(run) == {"period_us", "lateness_us", "overruns", "dropped",
-                            "device_latency_us", "tick_work_us", "mujoco_step_us"}
+                            "device_latency_us", "arrival_to_tick_us", "tick_work_us",
+                            "mujoco_step_us"}
         assert 0 < run["mujoco_step_us"]["p50"] <= run["tick_work_us"]["p50"]
         assert set(run["period_us"]) == {"p50", "p99", "max"}
         assert set(run["lateness_us"]) == {"p99"}
