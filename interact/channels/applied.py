@@ -53,22 +53,9 @@ CHANNEL = Channel("/forces/applied", schema("interact.AppliedForces", {
 }, ["t", "tick", "routes", "characters"]), ROWS, _from_rows)
 
 
-def message(a: Applied, tick: int, t: float) -> dict[str, Any]:
-    """The active routes and the characters something acts on."""
-    act = np.flatnonzero(a.route_active).tolist()
-    rf, rp, rj = a.route_force.tolist(), a.route_point.tolist(), a.route_impulse.tolist()
-    chars = np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist()
-    f, p, tq, j = a.force.tolist(), a.point.tolist(), a.torque.tolist(), a.impulse.tolist()
-    return {"t": t, "tick": tick,
-            "routes": [{"device": i, "character": int(a.route_character[i]), "force": rf[i],
-                        "point": rp[i], "impulse": rj[i]} for i in act],
-            "characters": [{"id": c, "force": f[c], "point": p[c], "torque": tq[c],
-                            "impulse": j[c]} for c in chars]}
-
-
 def rows(a: Applied, tick: int, t: float) -> list[tuple]:
     """The tick's flat rows of :data:`ROWS`: one per active route and per character acted on
-    (one saying neither when nothing acts); they decode to :func:`message`'s dict."""
+    (one saying neither when nothing acts); they decode to the tick's message (its JSON schema)."""
     out = []
     for i in np.flatnonzero(a.route_active).tolist():
         f = a.route_force[i]

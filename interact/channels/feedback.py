@@ -28,13 +28,7 @@ CHANNEL = Channel("/forces/feedback", schema("interact.FeedbackForce", {
 }, ["t", "tick", "device", "force", "proxy", "coupled"]), ROWS, _from_rows)
 
 
-def message(tick: int, t: float, device: int, force: list[float], proxy: list[float],
-            coupled: bool) -> dict[str, Any]:
-    return {"t": t, "tick": tick, "device": device, "force": force, "proxy": proxy,
-            "coupled": coupled}
-
-
 def row(tick: int, t: float, device: int, force: list[float], proxy: list[float],
         coupled: bool) -> tuple:
-    """The command as a flat row of :data:`ROWS` (decodes to :func:`message`'s dict)."""
+    """The command as a flat row of :data:`ROWS` (decodes to one message of the schema)."""
     return (tick, t, device, *force, *proxy, coupled)
