@@ -182,7 +182,8 @@ def test_p_in_the_window_replays_the_last_push(cfg, display):
 
             view.run(0.2)
             press(glfw.KEY_P)
-            view.run(0.2)
+            view.frame()  # a frame draws, then takes the key
+            view.frame()  # the next one shows the note (however slow frames are)
             assert "no push to replay yet" in _hud(view)
             press(glfw.KEY_I)  # the paper's impacts: the first 1 s later
             _run_until(view, lambda: view.last.pushes >= 1)

@@ -83,7 +83,8 @@ def test_the_live_window_reloads_the_set_and_keeps_running_on_a_broken_one(tmp_p
             assert "keyframes NOT reloaded" in _hud(view) and "not valid TOML" in _hud(view)
             kept = view.drawn.pose.local[0, shoulder].copy()
             view.win._on_key(view.win.handle, glfw.KEY_G, 0, glfw.PRESS, 0)
-            view.run(0.3)
+            view.frame()  # a frame draws, then takes the key
+            view.frame()  # the next one draws the ghost (however slow frames are)
             ghosted = view.drawn
             assert proc.running and view.win.error == "GL_NO_ERROR"
     finally:

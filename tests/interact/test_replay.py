@@ -157,13 +157,16 @@ def _write_log(path, rows: int, period_s: float, tail: str = "") -> None:
 
 
 def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
-    """``interact ARGV`` in a child; its exit code and peak resident memory (MB)."""
+    """``interact ARGV`` in a child; its exit code and peak resident memory (MB). The peak
+    is the child's own (VmHWM): ``ru_maxrss`` keeps the forked parent's size across exec,
+    so a large test process would be counted as the child's."""
     import subprocess
     import sys
 
-    code = ("import resource, sys\nfrom interact.cli import main\n"
+    code = ("from interact.cli import main\n"
             f"rc = main({argv!r})\n"
-            "print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)\n")
+            "hwm = next(x for x in open('/proc/self/status') if x.startswith('VmHWM:'))\n"
+            "print(rc, int(hwm.split()[1]) / 1024)\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
                        timeout=300)
     rc, mb = r.stdout.split()[-2:]
