@@ -263,8 +263,8 @@ class Router:
         self.char = self.route_char.copy()  # the character each route pushes now
         self._tau = [0] * r  # ns: each route's signal is integrated up to here
         self._step_end = [0] * r  # ns: where the last step's integration ended
-        # this tick's impulse per route: key -> [held, sum of force * ns, of torque * ns]
-        self._acc: list[dict[tuple, list]] = [{} for _ in range(r)]
+        # this tick's impulse per route: geometry key -> {held sample: ns it acted}
+        self._acc: list[dict[tuple, dict[_Held, int]]] = [{} for _ in range(r)]
         self._geometry: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
@@ -369,14 +369,8 @@ class Router:
         ns = h.acting_ns(a, b)
         if ns == 0:
             return
-        acc = self._acc[i]
-        got = acc.get(h.key)
-        if got is None:
-            acc[h.key] = [h, h.force * ns, h.torque * ns if self.use_torque[i] else _ZERO3]
-        else:
-            got[1] = got[1] + h.force * ns
-            if self.use_torque[i]:
-                got[2] = got[2] + h.torque * ns
+        parts = self._acc[i].setdefault(h.key, {})
+        parts[h] = parts.get(h, 0) + ns  # integer ns: a sample held a whole step weighs 1.0
 
     def _advance(self, i: int) -> None:
         """Integrate the held sample to the end of this step; let go of an expired one."""
@@ -403,14 +397,22 @@ class Router:
         """Hand this step its forces (each route's impulse / dt) on ``world``; None when
         nothing acts (and nothing did)."""
         pieces: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
-        per_ns = 1.0 / self.dt_ns
+        dt_ns = self.dt_ns
         for i, acc in enumerate(self._acc):
             if self.held[i] is not None:
                 self._advance(i)
             if not acc:
                 continue
-            for h, f_ns, tq_ns in acc.values():
-                piece = self._world_piece(i, h, f_ns * per_ns, tq_ns * per_ns, state)
+            torque = self.use_torque[i]
+            for parts in acc.values():
+                f = tq = _ZERO3
+                for h, ns in parts.items():
+                    if ns:
+                        w = ns / dt_ns
+                        f = f + h.force * w
+                        if torque:
+                            tq = tq + h.torque * w
+                piece = self._world_piece(i, h, f, tq, state)  # h: the group's geometry
                 if piece is not None:
                     pieces.append(piece)
             acc.clear()
