@@ -108,3 +108,18 @@ def test_the_old_recording_exports_and_loads_as_a_trajectory(tmp_path):
     assert np.array_equal(traj.r, state.column(msgs, "r", float))
     ticks, force, _ = applied.character_forces(read_recording(OLD).topic("/forces/applied"), 2)
     assert len(ticks) == 101 and np.all(force[:, 0] == 0)  # the handle acts by its proxy
+
+
+def test_a_recording_of_another_format_is_refused_in_one_line(tmp_path, monkeypatch, cfg):
+    """This version writes interact-session/2 (binary rows) and reads /1 (JSON) too; a file
+    that says another format is refused as such, not misread."""
+    import interact.session
+    from common.errors import UserError
+
+    monkeypatch.setattr(interact.session, "FORMAT", "interact-session/9")
+    rec = tmp_path / "future.mcap"
+    run_session(SessionOptions(sim=cfg, clock="sim", speed=None, max_ticks=20, record=str(rec)))
+    with pytest.raises(UserError, match=r"recorded by another version of interact \(format "
+                                        r"'interact-session/9'; this one reads "
+                                        r"interact-session/1, interact-session/2\)"):
+        plan_from_mcap(rec)
