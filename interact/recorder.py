@@ -23,9 +23,7 @@ complete chunk. A write error (full disk) stops recording and is reported by ``e
 from __future__ import annotations
 
 import json
-import queue
 import sys
-import threading
 import time
 import zlib
 from collections.abc import Iterator
@@ -71,7 +69,7 @@ class Recorder:
              t0_unix_ns: int, flush_ms: float = 50.0) -> Recorder:
         """Create the file; an unwritable path is a one-line UserError here, at the start."""
         p = Path(path)
-        f = _WriterThread(open_for_writing(p, "--record", "wb"))
+        f = open_for_writing(p, "--record", "wb")
         rec = cls(p, list(device_names), t0_unix_ns, flush_ms)
         rec._f = f
         rec._writer = Writer(f, chunk_size=1 << 20, compression=CompressionType.LZ4,
@@ -180,61 +178,6 @@ class Recorder:
                 if self.error is None:
                     self.error = f"recording to {self.path} failed: {exc.strerror or exc}"
             self._f = None
-
-
-class _WriterThread:
-    """The file as the MCAP writer sees it (write, tell, flush), with the writes done on a
-    thread of their own: a write() blocks in the kernel (the page cache, a slow disk), and
-    the loop's thread should not. A failed write is raised by the next call, as OSError."""
-
-    def __init__(self, f: Any) -> None:
-        self._f = f
-        self._pos = f.tell()
-        self._q: queue.SimpleQueue[bytes | None] = queue.SimpleQueue()
-        self._error: OSError | None = None
-        self._flushed = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="recording writer", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            data = self._q.get()
-            if data is None:
-                return
-            try:
-                if data:
-                    self._f.write(data)
-                else:  # b"": flush
-                    self._f.flush()
-            except OSError as exc:
-                self._error = self._error or exc
-
-    def _check(self) -> None:
-        if self._error is not None:
-            raise self._error
-
-    def write(self, data: bytes) -> int:
-        self._check()
-        if data:
-            self._q.put(bytes(data))
-            self._pos += len(data)
-        return len(data)
-
-    def tell(self) -> int:
-        return self._pos
-
-    def flush(self) -> None:
-        self._check()
-        self._q.put(b"")
-
-    def close(self) -> None:
-        """Write what is queued, then close; the first write error is raised here."""
-        self._q.put(None)
-        self._thread.join()
-        try:
-            self._f.close()
-        finally:
-            self._check()
 
 
 def _metadata_crc(values: dict[str, str]) -> str:
