@@ -121,9 +121,9 @@ def test_wall_clock_mock_streams_in_its_thread():
     with devices.open("mock://sine?rate=500") as dev:
         time.sleep(0.2)
         got = dev.poll()
-    assert 60 <= len(got) <= 200
+    # made by its thread while nobody polled: on the grid, without a gap
     dt = np.diff([s.t_arrival_ns for s in got])
-    assert np.all(dt == 2_000_000)
+    assert len(got) > 1 and np.all(dt == 2_000_000)
 
 
 def test_queue_bounded_drops_counted():

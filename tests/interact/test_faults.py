@@ -12,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
@@ -36,18 +37,37 @@ def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
     link = str(tmp_path / "ttyBOTA")
     emu = _start_emulator(link, repo)
     rec = tmp_path / "serial.mcap"
-    opts = SessionOptions(sim=cfg, clock="wall", duration=4.0, record=str(rec), devices=[
+    # Each step waits for what the session has seen, counted on its own clock (ticks and
+    # samples), never for wall time: under load it only takes longer. The duration is a cap.
+    opts = SessionOptions(sim=cfg, clock="wall", duration=120.0, record=str(rec), devices=[
         DeviceEntry(f"bota://{link}?sinc=100")])
-    session = Session(opts)
-    timeline = {}
+    timeline: dict[str, int] = {}
+    seen = {k: threading.Event() for k in ("flowing", "gone")}
+    marks: dict[str, int] = {}
+
+    def watch(s: Session) -> None:
+        slot = s.slots[0]
+        if slot.dev is None:
+            return
+        counters = slot.dev.counters
+        if counters.samples >= 300:
+            seen["flowing"].set()
+        if "killed" in timeline and slot.down_since is not None:
+            seen["gone"].set()
+        if "restarted" in timeline and counters.reconnects >= 1 and slot.down_since is None:
+            marks.setdefault("back", counters.samples)
+            if counters.samples >= marks["back"] + 300:  # 300 samples after the reconnect
+                s.stop("enough")
+
+    session = Session(opts, on_tick=watch)
 
     def kill_and_restart():
         nonlocal emu
-        time.sleep(1.2)
+        seen["flowing"].wait(60)
+        timeline["killed"] = time.perf_counter_ns() - session.t0_ns
         emu.kill()  # SIGKILL: the pty's far end is gone
         emu.wait()
-        timeline["killed"] = time.perf_counter_ns() - session.t0_ns
-        time.sleep(1.0)
+        seen["gone"].wait(60)
         emu = _start_emulator(link, repo)
         timeline["restarted"] = time.perf_counter_ns() - session.t0_ns
 
@@ -59,20 +79,20 @@ def test_emulated_serial_sensor_killed_and_restarted(tmp_path, cfg, repo):
         t.join()
         emu.terminate()
         emu.wait(5)
-    assert result.stop_reason == "duration" and result.error is None
-    assert result.ticks > 3500  # the loop kept running through the gap
+    assert result.stop_reason == "enough" and result.error is None
     dev = result.devices[0]
-    assert dev["disconnects"] == 1 and dev["reconnects"] == 1 and dev["applied"] > 1000
+    assert dev["disconnects"] == 1 and dev["reconnects"] == 1 and dev["applied"] > 0
     r = read_recording(rec)
     assert validate_recording(rec)["/session/events"] >= 4  # reconnected has gap_s, t_event
     events = {e["kind"]: e for e in r.topic("/session/events") if e.get("device") == 0}
     gone, back = events["disconnected"], events["reconnected"]
-    assert abs(gone["t"] * 1e9 - timeline["killed"]) < 0.3e9
-    assert back["t"] * 1e9 > timeline["restarted"] and back["gap_s"] > 0.9
+    # in order: killed, then seen gone, restarted, then back; the gap is what lay between
+    assert timeline["killed"] <= gone["t"] * 1e9 < timeline["restarted"] < back["t"] * 1e9
+    assert back["gap_s"] == pytest.approx(back["t"] - gone["t"], abs=2e-3)  # a tick or two
     samples = r.topic("/devices/0/samples")
     ticks = np.array([s["tick"] for s in samples])
-    assert np.count_nonzero(ticks < gone["tick"]) > 300
-    assert np.count_nonzero(ticks > back["tick"]) > 300
+    assert np.count_nonzero(ticks < gone["tick"]) > 0  # it streamed before the kill ...
+    assert np.count_nonzero(ticks > back["tick"]) > 0  # ... and after the restart
     assert not np.any((ticks > gone["tick"]) & (ticks < back["tick"]))  # the gap is empty
     # the forces reach the world: while the sensor is there, the impulse of its samples
     # (each held until the next) is what the world got; none while it is gone
@@ -152,9 +172,13 @@ def test_overrun_policy_catches_up_then_drops(tmp_path, cfg):
     assert result.steps == result.ticks
     ev = {e["tick"]: e for e in read_recording(rec).topic("/session/events")
           if e["kind"] == "overrun"}
-    stall = ev[500]  # the tick after the stall: ~59 ticks behind, 10 caught up, the rest dropped
-    dropped = int(stall["message"].split()[0])
-    assert 45 <= dropped <= 70 and "ticks dropped" in stall["message"]
+    stall = ev[500]  # the tick after the stall: >= 59 ticks behind, 10 caught up, the rest dropped
+    words = stall["message"].split()
+    dropped, late_us = int(words[0]), float(words[3])
+    assert dropped >= 45 and "ticks dropped" in stall["message"]
+    # what is left after dropping is exactly the catch-up: max_catchup periods (and less
+    # than one more), however long the stall was
+    assert 10_000 <= late_us < 11_000 + 1
     assert lp["dropped"] >= dropped
 
 

@@ -19,15 +19,21 @@ from sim.config import load_sim_config
 from sim.coupling import CouplingConfig
 
 
-def run(link: HapticLink, seconds: float, each=None) -> list[np.ndarray]:
-    """Tick at about 1 kHz of wall time (the devices run on the wall clock)."""
+def run(link: HapticLink, ticks: int | None = None, each=None, until=None,
+        cap_s: float = 60.0) -> list[np.ndarray]:
+    """Tick at about 1 kHz (the devices run on the wall clock): ``ticks`` ticks, or until
+    ``until()`` holds. ``each(t)`` sees ``t`` on the link's own count (1 ms a tick), so what
+    it does follows the ticks, not the machine's speed; ``cap_s`` only bounds a hang."""
     out = []
     t0 = time.perf_counter()
     next_t = t0
-    while (now := time.perf_counter()) - t0 < seconds:
+    k = 0
+    while (ticks is None or k < ticks) and not (until is not None and until()):
+        assert time.perf_counter() - t0 < cap_s, "the handle never got there"
         if each is not None:
-            each(now - t0)
+            each(k * 0.001)
         out.append(link.tick())
+        k += 1
         next_t += 0.001
         time.sleep(max(0.0, next_t - time.perf_counter()))
     return out
@@ -48,7 +54,7 @@ def test_falcon_pushes_the_character_and_feels_it():
             gap.append(emu.p[2] - emu.hand[2])
             contact.append(link.coupling.contact_force_on(0))
 
-        forces = np.array(run(link, 1.2, move_hand))[:, 0]
+        forces = np.array(run(link, 1200, move_hand))[:, 0]
     moved = link.world.state().r[0] - r0
     assert moved[2] < -0.02  # the character was pushed back
     assert np.linalg.norm(forces, axis=1).max() <= 8.9 + 1e-9
@@ -67,9 +73,9 @@ def test_nan_samples_release_the_proxy_and_never_reach_mujoco():
             devices.open(f"diy-handle://{emu.port}?rate=1000") as dev:
         link = HapticLink.build(load_sim_config(), 1, [dev], [CouplingConfig()])
         finite = []
-        run(link, 0.4, lambda t: finite.append(np.isfinite(link.world.data.xfrc_applied).all()))
+        run(link, each=lambda t: finite.append(np.isfinite(link.world.data.xfrc_applied).all()),
+            until=lambda: emu.injected["nan"] > 10 and link.released[0] > 10)
     assert all(finite) and np.isfinite(link.world.data.qpos).all()
-    assert emu.injected["nan"] > 10 and link.released[0] > 10
     assert link.coupling.observed_energy[0] >= -1e-3
 
 
@@ -78,12 +84,10 @@ def test_a_hung_handle_is_released_and_gets_zero_force():
             devices.open(f"diy-handle://{emu.port}?rate=500&silence=0.15") as dev:
         link = HapticLink.build(load_sim_config(), 1, [dev],
                                 [CouplingConfig(offset=(0.0, 1.1, 0.2))])
-        run(link, 0.2)
-        assert link.coupling.active[0]
+        run(link, until=lambda: link.coupling.active[0])
         emu.frozen = True
-        run(link, 0.4)
-        kinds = [k for _, k, _ in link.events]
-        assert "disconnected" in kinds and not link.coupling.active[0]
+        run(link, until=lambda: any(k == "disconnected" for _, k, _ in link.events))
+        assert not link.coupling.active[0]
         assert not link.coupling.device_force.any()
         assert emu.forces[-1][1] == (0.0,)
 
@@ -95,7 +99,8 @@ def test_a_spacemouse_moves_its_proxy_by_rate_control(tmp_path):
     with devices.open(f"spacemouse://?emulate={cap}&speed=0.5&deadzone=0") as dev:
         cc = CouplingConfig(scale=1.0, offset=(1.0, 1.0, 1.0))
         link = HapticLink.build(load_sim_config(), 1, [dev], [cc])
-        run(link, 0.8)
+        run(link, until=lambda: dev.counters.samples >= 61)  # every report of the capture
+        run(link, 50)
     p, _ = link.coupling.proxy_state()
     assert p[0, 0] > 1.1 and abs(p[0, 1] - 1.0) < 0.01 and abs(p[0, 2] - 1.0) < 0.01
 

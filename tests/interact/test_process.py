@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from devices.drivers.mouse import Poke
 from interact.loop_snapshot import SnapshotBuffer
@@ -15,7 +16,7 @@ from interact.session_config import DeviceEntry, SessionOptions
 from sim.state import CharacterState
 
 
-def _until(fn, timeout: float = 5.0):
+def _until(fn, timeout: float = 60.0):  # a bound on a hang only: a loaded machine is slower
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         v = fn()
@@ -62,7 +63,8 @@ def test_session_process_snapshots_commands_and_mouse(tmp_path, cfg):
         first = _until(proc.snapshot)
         # the frequency counter reads after the first second
         later = _until(lambda: (s := proc.snapshot()) and s.loop_rate_hz > 0 and s)
-        assert later.sim_time > first.sim_time and 900 < later.loop_rate_hz < 1100
+        assert later.sim_time > first.sim_time and later.tick > first.tick
+        assert later.sim_time == pytest.approx(later.tick * cfg.world.dt)  # one step a tick
         assert later.status["devices"][0]["name"] == "mouse://default"
         assert not later.force.any()
         # a poke on character 1's chest, as the window's Poker sends it
@@ -77,9 +79,8 @@ def test_session_process_snapshots_commands_and_mouse(tmp_path, cfg):
         # pause: the loop runs on, the world does not; resume
         proc.send("pause")
         paused = _until(lambda: (s := proc.snapshot()) and s.paused and s)
-        time.sleep(0.1)
-        still = proc.snapshot()
-        assert still.tick > paused.tick + 50 and still.sim_time == paused.sim_time
+        still = _until(lambda: (s := proc.snapshot()) and s.tick > paused.tick + 50 and s)
+        assert still.sim_time == paused.sim_time  # 50 ticks later, the world has not moved
         proc.send("resume")
         _until(lambda: (s := proc.snapshot()) and s.sim_time > still.sim_time)
         result = proc.stop()

@@ -124,9 +124,12 @@ def test_unplugging_a_handle_zeroes_its_force_first_and_the_session_goes_on(tmp_
     press = CouplingConfig(offset=(0.22, 1.1, 0.0))
     with DIYHandleEmulator(rate_hz=1000) as emu:
         url = f"diy-handle://{emu.port}?rate=1000&silence=0.15"
-        opts = SessionOptions(sim=cfg, devices=[DeviceEntry(url)], clock="wall", duration=1.6,
+        # each step waits for what the session saw, counted in its own ticks; the duration
+        # is only a cap (a loaded machine takes longer, it does not fail)
+        opts = SessionOptions(sim=cfg, devices=[DeviceEntry(url)], clock="wall", duration=60.0,
                               record=str(rec), coupling=press)
         marks: dict[str, int] = {}
+        ticks_at: dict[str, int] = {}
 
         def on_tick(s: Session) -> None:
             now = time.perf_counter_ns()
@@ -135,9 +138,14 @@ def test_unplugging_a_handle_zeroes_its_force_first_and_the_session_goes_on(tmp_
                 marks["frozen"] = now
             elif "frozen" in marks and "down" not in marks and s.slots[0].down_since is not None:
                 marks["down"] = now  # the session heard of it
-            elif "down" in marks and "thawed" not in marks and now - marks["down"] > 1e8:
-                emu.frozen = False  # plugged back in, 0.1 s later
+                ticks_at["down"] = s.tick
+            elif "down" in marks and "thawed" not in marks and s.tick > ticks_at["down"] + 100:
+                emu.frozen = False  # plugged back in, 100 ticks later
                 marks["thawed"] = now
+            elif "thawed" in marks and s.slots[0].down_since is None and s.coupled_ticks[0]:
+                ticks_at.setdefault("back", s.tick)
+                if s.tick > ticks_at["back"] + 300:  # it went on, coupled again
+                    s.stop("enough")
 
         session = Session(opts, on_tick=on_tick)
         dev = session.slots[0].dev
@@ -152,11 +160,14 @@ def test_unplugging_a_handle_zeroes_its_force_first_and_the_session_goes_on(tmp_
         result = session.run()
         board = list(emu.forces)
     assert {"frozen", "down", "thawed"} <= set(marks)
-    assert result.stop_reason == "duration" and result.ticks > 1400  # it went on
+    assert result.stop_reason == "enough"  # it went on after the handle came back
     got = read_recording(rec)
     events = got.topic("/session/events")
-    lost = next(e for e in events if e["kind"] == "disconnected")
-    back = next(e for e in events if e["kind"] == "reconnected")
+    # the disconnect the pulled cable caused (a loaded machine may starve the board's thread
+    # into an earlier, shorter one), and the reconnect after it
+    lost = next(e for e in events if e["kind"] == "disconnected"
+                and session.t0_ns + e["t_event"] * 1e9 > marks["frozen"])
+    back = next(e for e in events if e["kind"] == "reconnected" and e["tick"] >= lost["tick"])
     t_lost = session.t0_ns + round(lost["t_event"] * 1e9)
     t_back = session.t0_ns + round(back["t_event"] * 1e9)
     before = [f for t, f in sent if t < marks["frozen"]]
