@@ -53,12 +53,24 @@ def _gl33_hints(visible: bool) -> None:
     glfw.window_hint(glfw.VISIBLE, visible)
 
 
+def _init_glfw(tries: int = 8) -> bool:
+    """``glfw.init``, tried again a few times: right after a window closed, a busy X server
+    may refuse the next connection for a moment (seen under Xvfb on a loaded machine)."""
+    for k in range(tries):
+        with warnings.catch_warnings():  # pyGLFW warns on each refusal; the caller says it
+            warnings.simplefilter("ignore")
+            if glfw.init():
+                return True
+        time.sleep(0.02 * (k + 1))
+    return False
+
+
 def can_open() -> bool:
     """Whether a :class:`Window` can open here: glfw starts on the display and gives an
     OpenGL 3.3 core context (a hidden 16 x 16 probe, closed at once)."""
     with warnings.catch_warnings():  # pyGLFW warns about what we only ask
         warnings.simplefilter("ignore")
-        if not glfw.init():
+        if not _init_glfw():
             return False
         try:
             _gl33_hints(visible=False)
@@ -78,7 +90,7 @@ class Window:
                  camera: Camera | None = None, builder: SceneBuilder | None = None,
                  poker: Poker | None = None, samples: int = 0, visible: bool = True,
                  keys: dict[int, str] | None = None, help_text: str = HELP) -> None:
-        if not glfw.init():
+        if not _init_glfw():
             raise UserError("cannot open a window: no display (set DISPLAY, run under "
                             "xvfb-run, or use --headless)")
         _gl33_hints(visible)

@@ -4,6 +4,8 @@ the HUD says PAUSED once, as the session says."""
 
 from __future__ import annotations
 
+import time
+
 import glfw
 import numpy as np
 import pytest
@@ -26,9 +28,19 @@ from interact.session_config import SessionOptions
 FAST_IMPACTS = "mock://random-impacts?start=0.2&interval=0.5&seed=4"  # the key's, sooner
 
 
-def _press(view: LiveView, key: int, seconds: float) -> None:
+def _frames_until(view: LiveView, done, cap_s: float = 60.0) -> None:
+    """Draw frames until ``done(view.last)`` holds for the latest snapshot (what the
+    session did, not how long the machine took; ``cap_s`` bounds a hang)."""
+    deadline = time.monotonic() + cap_s
+    while view.last is None or not done(view.last):
+        assert time.monotonic() < deadline, "the session never showed it"
+        view.frame()
+        time.sleep(0.005)
+
+
+def _press(view: LiveView, key: int, done) -> None:
     view.win._on_key(view.win.handle, key, 0, glfw.PRESS, 0)
-    view.run(seconds)
+    _frames_until(view, done)
 
 
 def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_path, cfg,
@@ -41,16 +53,19 @@ def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_pa
     proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
     try:
         with LiveView(proc, size=(320, 240), visible=False) as view:
-            view.run(0.3)
+            _frames_until(view, lambda s: True)
             assert view.last.device_off[1] and f"{IMPACTS_LABEL}: off" in \
                 status_lines(view.last, view.labels)
-            _press(view, glfw.KEY_I, 1.0)  # on: impacts 0.2 s and 0.7 s later
+            _press(view, glfw.KEY_I, lambda s: not s.device_off[1] and s.connected[1])
             on = view.last
-            _press(view, glfw.KEY_SPACE, 0.2)  # pause: the HUD says so, once
+            # impacts 0.2 s and 0.7 s after the key: 0.8 s of session time is at least as
+            # much wall time (a loaded machine drops ticks, it does not add them)
+            _frames_until(view, lambda s: s.sim_time > on.sim_time + 0.8)
+            _press(view, glfw.KEY_SPACE, lambda s: s.paused)  # pause: the HUD says so, once
             paused = view.last
             hud = "\n".join(text for _, text in view.win._scene.hud)
-            _press(view, glfw.KEY_SPACE, 0.1)
-            _press(view, glfw.KEY_I, 0.3)  # off again
+            _press(view, glfw.KEY_SPACE, lambda s: not s.paused)
+            _press(view, glfw.KEY_I, lambda s: s.device_off[1])  # off again
             off = view.last
             assert view.frames > 0
     finally:

@@ -168,7 +168,8 @@ def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
             "hwm = next(x for x in open('/proc/self/status') if x.startswith('VmHWM:'))\n"
             "print(rc, int(hwm.split()[1]) / 1024)\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
-                       timeout=300)
+                       timeout=900)  # a bound on a hang: a loaded machine is slower
+    assert r.returncode == 0 and len(r.stdout.split()) >= 2, (r.stdout, r.stderr)
     rc, mb = r.stdout.split()[-2:]
     return int(rc), float(mb)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import glfw
 import numpy as np
@@ -137,11 +138,14 @@ def test_run_window_draws_until_the_time_is_up_and_hands_over_events(display):
 
     def latest() -> Snapshot:
         calls.append(1)
-        if len(calls) == 2:  # the user presses the space bar mid-run
+        if len(calls) == 1:  # the user presses the space bar during the first frame
             win._on_key(win.handle, glfw.KEY_SPACE, 0, glfw.PRESS, 0)
         return standing()
 
     with Window(SIZE, camera=Camera(follow=False)) as win:
+        start = time.perf_counter()
         frames = run_window(win, latest, seen.append, fps=30.0, duration=0.3)
-    assert 3 <= frames <= 10 and frames == len(calls)
+        took = time.perf_counter() - start
+    # one frame per snapshot, never faster than fps (how many fit in 0.3 s is the machine's)
+    assert 1 <= frames == len(calls) <= 30.0 * took + 1 and took >= 0.3
     assert seen == ["pause"]
