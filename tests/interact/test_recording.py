@@ -41,28 +41,35 @@ def _wait_recording(rec, seconds: float) -> None:
     time.sleep(seconds)
 
 
-def test_a_chunk_is_on_disk_once_flush_ms_has_passed(tmp_path, monkeypatch):
-    """What SIGKILL can lose is bounded by the flush: every message written before a flush
-    (``flush_ms`` on the recorder's clock, 50 ms) is on disk and reads back, the file still
-    open."""
+def test_the_chunk_is_closed_every_flush_ms_on_the_recorders_clock(tmp_path, monkeypatch):
+    """What SIGKILL can lose is bounded by the flush: the chunk is closed and the file
+    flushed at least every ``flush_ms`` + ``batch_ms`` of the recorder's clock (here a clock
+    the test moves 1 ms a tick, so the bound holds however loaded the machine is), and
+    every message written reads back."""
     from interact import recorder as recorder_mod
-    from interact.recorder import Recorder
+    from interact.recorder import BATCH_MS, Recorder
 
     now = [100.0]
     monkeypatch.setattr(recorder_mod.time, "perf_counter", lambda: now[0])
-    rec = Recorder.open(tmp_path / "open.mcap", {"format": "interact-session/1"}, [], 0)
-    try:
-        for k in range(200):  # 200 ms of 1 kHz ticks
-            rec.write("/session/events", k * 1_000_000, {
-                "t": k * 1e-3, "tick": k, "kind": "command", "device": None, "message": "x"})
-            now[0] += 1e-3
-            rec.maybe_flush()
-            on_disk = read_recording(tmp_path / "open.mcap").topic("/session/events")
-            flushed = [m["tick"] for m in on_disk]
-            assert flushed == list(range(len(flushed)))  # whole chunks, in order
-            assert k - len(flushed) < 50  # at most flush_ms of ticks not yet on disk
-    finally:
-        rec.close()
+    rec = Recorder.open(tmp_path / "open.mcap", {"format": "interact-session/2"}, [], 0)
+    flushes: list[float] = []
+    real_flush = rec._writer.flush
+
+    def spy() -> None:
+        flushes.append(now[0])
+        real_flush()
+
+    rec._writer.flush = spy
+    for k in range(300):  # 300 ms of 1 kHz ticks
+        rec.write("/session/events", k * 1_000_000, {
+            "t": k * 1e-3, "tick": k, "kind": "command", "device": None, "message": "x"})
+        now[0] += 1e-3
+        rec.maybe_flush()
+    rec.close()
+    gaps = [b - a for a, b in zip([100.0, *flushes], flushes, strict=False)]
+    assert len(flushes) >= 5 and max(gaps) <= (rec.flush_ms + BATCH_MS) * 1e-3 + 1e-9
+    got = read_recording(tmp_path / "open.mcap").topic("/session/events")
+    assert [m["tick"] for m in got] == list(range(300))
 
 
 def test_sigkill_leaves_a_readable_replayable_recording(tmp_path, repo):
