@@ -16,7 +16,7 @@ NAMES = ("weak", "strong")
 @dataclass(frozen=True)
 class ImpactPresets:
     # the paper gives no numbers: |F| of its two strengths, applied for `duration`
-    weak: float = setting(100.0, min=0.0, unit="N", doc="force of a weak impact")
+    weak: float = setting(300.0, min=0.0, unit="N", doc="force of a weak impact")
     strong: float = setting(600.0, min=0.0, unit="N", doc="force of a strong impact")
     duration: float = setting(0.1, min=0.0, min_exclusive=True, unit="s",
                               doc="how long an impact's force is applied")

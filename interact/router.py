@@ -81,7 +81,7 @@ class Route:
             if not 0.0 <= self.h <= ch.height:  # as --impact refuses it
                 raise ConfigError(f"route h={self.h:g}: outside the body (0 to "
                                   f"{ch.height:g} m above the soles)")
-            return surface_point(ch, self.h, math.radians(self.pos_deg))[0]
+            return surface_point(ch, self.h, math.radians(self.pos_deg))
         return np.zeros(3)
 
     @classmethod
@@ -351,7 +351,7 @@ class Router:
                 pending = np.asarray(ex["point_world"], float).reshape(3)
             elif "h" in ex:
                 point = surface_point(self.ch, float(ex["h"]),
-                                      math.radians(float(ex.get("pos_deg", 0.0))))[0]
+                                      math.radians(float(ex.get("pos_deg", 0.0))))
         torque = np.asarray(getattr(s, "torque", _ZERO3), float)
         # one sum: NaN and inf survive it (and a finite sum past 1e308 N is no force either)
         total = float(force.sum() + torque.sum() + point.sum())

@@ -97,7 +97,9 @@ def load_session_config(path: str | None, text: str | None = None,
 
     A session config is a simulation config (configs/paper.toml by default) that may also
     hold ``[session]`` (loop and recording settings) and ``[[device]]`` tables (``url`` and
-    route keys); the whole text is kept so recordings embed it."""
+    route keys); the whole text is kept so recordings embed it. Embedded text is a
+    recording's config: settings retired since it was made are skipped there."""
+    recorded = text is not None
     if text is None:
         p = resolve_config(path, DEFAULT_CONFIG)
         root = load_toml(p)
@@ -109,7 +111,7 @@ def load_session_config(path: str | None, text: str | None = None,
     else:
         root = parse_toml_text(text, origin)
     sim_root, sess, devs = split_session_config(root)
-    cfg = replace(config_from_section(sim_root), source=origin, text=text)
+    cfg = replace(config_from_section(sim_root, recorded=recorded), source=origin, text=text)
     return cfg, sess, devs
 
 

@@ -25,7 +25,7 @@ class CharacterAI:
         self.behavior = np.full(n, WALK_AND_FALL, dtype=np.int64)
         self.goal_position = np.full((n, 3), np.nan)
         self.goal_heading = np.full(n, np.nan)
-        self._no_velocity = np.zeros((n, 3))
+        self._any_position = self._any_heading = False
 
     def set_goal(
         self,
@@ -38,20 +38,24 @@ class CharacterAI:
         ids = np.asarray(ids)
         if position is not None:
             self.goal_position[ids] = position
+            self._any_position = bool(np.isfinite(self.goal_position[:, 0]).any())
         if heading is not None:
             # θy grows clockwise; the controller works with ψ = −θy.
             self.goal_heading[ids] = -np.asarray(heading, dtype=float)
+            self._any_heading = bool(np.isfinite(self.goal_heading).any())
 
     def update(
         self, t: float, kin: Kinematics, controller: Controller
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Decide B for each character; return the target velocity (N, 3) and goal heading ψ."""
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Decide B for each character; return the target velocity (N, 3) and goal heading ψ
+        (N,), each None where no character has one (most steps: cheaper for the controller)."""
         a = self.cfg.ai
         state = controller.state
-        has_goal = ~np.isnan(self.goal_position[:, 0])
-        if controller.all_upright and not has_goal.any():
+        heading = self.goal_heading if self._any_heading else None
+        if controller.all_upright and not self._any_position:
             self.behavior[:] = WALK_AND_FALL
-            return self._no_velocity, self.goal_heading
+            return None, heading
+        has_goal = ~np.isnan(self.goal_position[:, 0])
         side_ok = np.abs(kin.theta[:, 0]) < a.give_up_side_tilt
         still = np.linalg.norm(kin.v, axis=1) < a.give_up_slide_speed
         slip = (controller.foot_point(kin) - controller.stand_pivot) * np.array([1.0, 0.0, 1.0])
@@ -63,10 +67,10 @@ class CharacterAI:
         b[(state == UPRIGHT) | ((state == FALLEN) & ~lain)] = WALK_AND_FALL
 
         v_target = np.zeros((self.n, 3))
-        if has_goal.any():
+        if np.count_nonzero(has_goal):
             delta = (self.goal_position[has_goal] - kin.r[has_goal]) * np.array([1.0, 0.0, 1.0])
             dist = np.linalg.norm(delta, axis=1, keepdims=True)
             speed = np.minimum(a.walk_gain * dist, a.walk_speed)
             speed[dist < a.arrive_radius] = 0.0
             v_target[has_goal] = delta / np.maximum(dist, 1e-9) * speed
-        return v_target, self.goal_heading
+        return v_target, heading

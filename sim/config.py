@@ -80,21 +80,30 @@ class CharacterConfig:
 @dataclass(frozen=True)
 class ControllerConfig:
     enabled: bool = setting(True)
-    # the LQR on the linearised inverted pendulum (eqs. 4-5): state and input weights
-    q_velocity: float = setting(40.0, min=0.0)
-    q_tilt: float = setting(400.0, min=0.0)
-    q_tilt_rate: float = setting(10.0, min=0.0)
-    r_force: float = setting(0.0005, min=0.0, min_exclusive=True)
-    r_torque: float = setting(0.002, min=0.0, min_exclusive=True)
+    # upright: capture-point stepping on the linear inverted pendulum (sim/controller.py)
+    trunk_kp: float = setting(25.0, min=0.0, unit="1/s^2",
+                              doc="the lean's PD path back to upright: stiffness")
+    trunk_kd: float = setting(8.0, min=0.0, unit="1/s", doc="and damping")
     max_leg_force: float = setting(220.0, min=0.0, unit="N", doc="cap on |f_F|")
     min_leg_force: float = setting(0.0, min=0.0, unit="N", doc="softer commands are dropped")
-    cop_front: float = setting(0.14, min=0.0, unit="m", doc="CoP reach ahead (toes)")
-    cop_back: float = setting(0.07, min=0.0, unit="m", doc="CoP reach behind (heels)")
-    cop_side: float = setting(0.10, min=0.0, unit="m", doc="CoP reach to either side")
-    yaw_kp: float = setting(60.0, min=0.0, doc="heading spring toward an AI goal")
-    yaw_kd: float = setting(40.0, min=0.0, doc="heading damper")
-    yaw_torque_arm: float = setting(0.10, min=0.0, unit="m",
-                                    doc="|tau_y| <= mu f_N arm (the stance's torsion)")
+    cop_front: float = setting(0.10, min=0.001, unit="m",
+                               doc="the stance foot's CoP ellipse: toes")
+    cop_back: float = setting(0.06, min=0.001, unit="m", doc="heels")
+    cop_side: float = setting(0.12, min=0.001, unit="m", doc="either side")
+    step_front: float = setting(0.40, min=0.001, unit="m",
+                                doc="a step's reach from under the centre of mass: ahead")
+    step_back: float = setting(0.25, min=0.001, unit="m", doc="behind")
+    step_side: float = setting(0.20, min=0.001, unit="m", doc="to either side")
+    step_time: float = setting(0.25, min=0.0, min_exclusive=True, max=5.0, unit="s",
+                               doc="a step's swing")
+    yaw_kd: float = setting(200.0, min=0.0, unit="N m s/rad",
+                            doc="torsional friction's slope before it slips")
+    yaw_torque_arm: float = setting(0.012, min=0.0, unit="m",
+                                    doc="|tau_y| <= mu f_N arm (a single foot's pivot)")
+    heading_gain: float = setting(1.0, min=0.0, unit="1/s",
+                                  doc="turn rate per radian toward an AI goal heading")
+    turn_rate: float = setting(math.radians(45.0), degrees=True, min=0.0, max=3600.0,
+                               unit="deg/s", doc="the fastest such turn")
     fall_tilt: float = setting(math.radians(22.0), degrees=True, min=1.0, max=89.0,
                                doc="upright -> falling beyond this tilt")
     recover_tilt: float = setting(math.radians(6.0), degrees=True, min=0.1, max=89.0,
@@ -105,8 +114,8 @@ class ControllerConfig:
     rest_rate: float = setting(0.4, min=0.0, unit="rad/s", doc="and this turn rate")
     brake_kd: float = setting(120.0, min=0.0, doc="braking the horizontal velocity when down")
     brake_rot_kd: float = setting(4.0, min=0.0, doc="braking the spin when down")
-    lying_kp: float = setting(400.0, min=0.0, unit="N m/rad", doc="pull toward lying flat")
-    lying_kd: float = setting(120.0, min=0.0, unit="N m s/rad", doc="damp the spin lying")
+    lying_kd: float = setting(40.0, min=0.0, unit="N m s/rad",
+                              doc="braking the spin once lying")
     stand_duration: float = setting(2.5, min=0.1, unit="s", doc="the standing-up path")
     stand_kp: float = setting(600.0, min=0.0, doc="standing up: orientation PD")
     stand_kd: float = setting(120.0, min=0.0)
@@ -118,6 +127,9 @@ class ControllerConfig:
     def check(self, sec: Section) -> None:
         if self.min_leg_force > self.max_leg_force:
             raise sec.error("min_leg_force", "must not exceed max_leg_force")
+        for axis in ("front", "back", "side"):
+            if getattr(self, f"step_{axis}") < getattr(self, f"cop_{axis}"):
+                raise sec.error(f"step_{axis}", f"a step must reach at least cop_{axis}")
         if self.recover_tilt >= self.fall_tilt:
             raise sec.error("recover_tilt_deg", "must be below fall_tilt_deg")
         if self.lying_tilt <= self.fall_tilt:
@@ -186,10 +198,27 @@ TABLES = {"world": WorldConfig, "floor": FloorConfig, "character": CharacterConf
 """Each table of a simulation config and the settings it holds."""
 
 
-def config_from_section(root: Section) -> SimConfig:
+# Settings of earlier versions: the LQR controller's weights and its heading spring and lying
+# pull, gone with the capture-point controller (issue 17).
+RETIRED = {"controller": ("q_velocity", "q_tilt", "q_tilt_rate", "r_force", "r_torque",
+                          "yaw_kp", "lying_kp")}
+
+
+def config_from_section(root: Section, *, recorded: bool = False) -> SimConfig:
     """Build a SimConfig from a parsed TOML root; missing keys take the declared defaults
-    (those of configs/paper.toml)."""
-    tables = {name: read_settings(cls, root.table(name)) for name, cls in TABLES.items()}
+    (those of configs/paper.toml). A retired setting is refused with a line saying so, except
+    in the config a recording embeds (``recorded``), where it is skipped: an old recording
+    replays on today's physics."""
+    sections = {name: root.table(name) for name in TABLES}
+    for name, keys in RETIRED.items():
+        for key in keys:
+            if sections[name].has(key):
+                if not recorded:
+                    raise sections[name].error(key, "retired with the LQR controller: "
+                                                    "remove it (configs/paper.toml lists "
+                                                    "today's settings)")
+                sections[name].float(key)
+    tables = {name: read_settings(cls, sections[name]) for name, cls in TABLES.items()}
     objects = tuple(_object(s) for s in root.tables("objects"))
     names = [o.name for o in objects]
     if len(set(names)) != len(names):

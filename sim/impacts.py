@@ -2,11 +2,11 @@
 
 An impact is a force of magnitude |F| held for a duration at a point of the body surface at
 height h above the floor (the soles, for an upright body), at azimuth θpos around the vertical
-axis measured from the character's front, pointing along the inward surface normal there
-turned by θdir about the vertical. Both angles are counter-clockwise seen from above, i.e.
-positive toward the character's left; the absolute direction is θpos + θdir. θpos = 0,
-θdir = 0 pushes the chest straight back. The normal is the horizontal one of the body's
-cross-section at h, so every impact pushes horizontally, as in Figure 9.
+axis measured from the character's front, pointing along the horizontal inward radial there
+(toward the vertical axis) turned by θdir about the vertical. Both angles are counter-clockwise
+seen from above, i.e. positive toward the character's left; the absolute direction is
+θpos + θdir, as the paper's Table 1 scores it. θpos = 0, θdir = 0 pushes the chest straight
+back; every impact pushes horizontally, as in Figure 9.
 
 The surface is the §6.1 rigid body's: the trunk ellipsoid above ``trunk_bottom`` and the feet
 capsule below it.
@@ -31,7 +31,7 @@ class Impact:
     duration: float  # s
     h: float  # m above the soles
     pos_deg: float  # azimuth of the point, from the front, counter-clockwise from above
-    dir_deg: float  # turn of the force from the inward normal, counter-clockwise
+    dir_deg: float  # turn of the force from the inward radial, counter-clockwise
     id: int = 0  # which character
 
 
@@ -105,56 +105,46 @@ def impact_problem(impact: Impact, ch: CharacterConfig, n_characters: int) -> st
     return None
 
 
-def surface_point(ch: CharacterConfig, h: float, pos_rad: float) -> tuple[np.ndarray, np.ndarray]:
-    """The body-surface point at height h and azimuth pos, and the inward horizontal normal
-    there, both in S_r (origin at the centre of mass, x left, y up, z front)."""
+def surface_point(ch: CharacterConfig, h: float, pos_rad: float) -> np.ndarray:
+    """The body-surface point at height h and azimuth pos in S_r (origin at the centre of
+    mass, x left, y up, z front).
+
+    The outline at h is the body's horizontal cross-section seen from above: the trunk
+    ellipsoid's ellipse and, up to the top of the feet, the feet capsule's stadium (its
+    silhouette, so at h = 0 the soles' outline), whichever reaches farther along the azimuth.
+    So the point is off the vertical axis at every h and θpos always moves it; only at the
+    trunk's very top, where the ellipsoid closes, it is taken on the section 1 % of the half
+    height below.
+    """
     sin_p, cos_p = math.sin(pos_rad), math.cos(pos_rad)
+    rho = 0.0
     if h >= ch.trunk_bottom:
-        # Trunk ellipsoid cross-section: semi-axes (A, C) scaled by the height.
-        y = (h - ch.trunk_center) / ch.trunk_half_height
-        shrink = math.sqrt(max(0.0, 1.0 - y * y))
+        y = min(abs(h - ch.trunk_center) / ch.trunk_half_height, 0.99)
+        shrink = math.sqrt(1.0 - y * y)
         a, c = ch.trunk_half_width * shrink, ch.trunk_half_depth * shrink
-        if shrink < 1e-9:
-            rho, normal = 0.0, np.array([-sin_p, 0.0, -cos_p])
-        else:
-            rho = 1.0 / math.sqrt((sin_p / a) ** 2 + (cos_p / c) ** 2)
-            x, z = rho * sin_p, rho * cos_p
-            normal = -np.array([x / (a * a), 0.0, z / (c * c)])
-    else:
-        # Feet capsule cross-section: a stadium, half-depth w, straight half-length L in x.
-        r, half_len = ch.foot_radius, ch.foot_half_width
-        w = math.sqrt(max(0.0, r * r - (h - r) ** 2))
-        rho, normal = _stadium_ray(half_len, w, sin_p, cos_p)
-    point = np.array([rho * sin_p, h - ch.com_height, rho * cos_p])
-    norm = np.linalg.norm(normal)
-    return point, normal / norm if norm > 0 else np.array([-sin_p, 0.0, -cos_p])
+        rho = 1.0 / math.sqrt((sin_p / a) ** 2 + (cos_p / c) ** 2)
+    if h <= 2.0 * ch.foot_radius:
+        rho = max(rho, _stadium_ray(ch.foot_half_width, ch.foot_radius, sin_p, cos_p))
+    return np.array([rho * sin_p, h - ch.com_height, rho * cos_p])
 
 
-def _stadium_ray(
-    half_len: float, w: float, sin_p: float, cos_p: float
-) -> tuple[float, np.ndarray]:
-    """Distance along (sin_p, cos_p) in the x–z plane to a stadium |x| ≤ L (rounded ends of
-    radius w), and the inward normal there."""
-    if w <= 0.0:
-        return 0.0, np.array([-sin_p, 0.0, -cos_p])
+def _stadium_ray(half_len: float, w: float, sin_p: float, cos_p: float) -> float:
+    """Distance along (sin_p, cos_p) in the x–z plane from the centre to the outline of a
+    stadium |x| ≤ L, |z| ≤ w with rounded ends of radius w."""
     # Flat faces z = ±w.
     if abs(cos_p) > 1e-12:
         t = w / abs(cos_p)
         if abs(t * sin_p) <= half_len:
-            return t, np.array([0.0, 0.0, -math.copysign(1.0, cos_p)])
+            return t
     # Rounded end centred at x = ±L: solve |t d − c| = w.
     cx = math.copysign(half_len, sin_p)
     b = cx * sin_p
-    t = b + math.sqrt(max(0.0, b * b - (cx * cx - w * w)))
-    px, pz = t * sin_p - cx, t * cos_p
-    return t, -np.array([px, 0.0, pz])
+    return b + math.sqrt(max(0.0, b * b - (cx * cx - w * w)))
 
 
 def impact_geometry(ch: CharacterConfig, impact: Impact) -> tuple[np.ndarray, np.ndarray]:
-    """The impact's application point in S_r and its force vector in S_c (N)."""
-    point, normal = surface_point(ch, impact.h, math.radians(impact.pos_deg))
-    d = math.radians(impact.dir_deg)
-    c, s = math.cos(d), math.sin(d)
-    # Turn counter-clockwise seen from above (about +y): (x, z) -> (x c + z s, −x s + z c).
-    direction = np.array([normal[0] * c + normal[2] * s, 0.0, -normal[0] * s + normal[2] * c])
-    return point, impact.force * direction
+    """The impact's application point in S_r and its force vector in S_c (N): the inward
+    radial turned by θdir, i.e. along azimuth θpos + θdir + 180°."""
+    point = surface_point(ch, impact.h, math.radians(impact.pos_deg))
+    a = math.radians(impact.pos_deg + impact.dir_deg)
+    return point, -impact.force * np.array([math.sin(a), 0.0, math.cos(a)])

@@ -60,6 +60,19 @@ def heading_angle(quat: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(quat[:, 2], quat[:, 0])
 
 
+def heading_vector(quat: np.ndarray) -> np.ndarray:
+    """e_zc's horizontal components (N, 2), (sin ψ, cos ψ) for ψ = :func:`heading_angle`,
+    worked out from the twist's half angle without trigonometry (the controller asks for it
+    every step)."""
+    w, y = quat[:, 0], quat[:, 2]
+    w2, y2 = w * w, y * y
+    inv = 1.0 / np.maximum(w2 + y2, 1e-12)
+    out = np.empty((len(quat), 2))
+    out[:, 0] = 2.0 * w * y * inv
+    out[:, 1] = (w2 - y2) * inv
+    return out
+
+
 def heading_frame(psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(e_xc, e_zc), each (N, 3), for heading angles ψ."""
     s, c = np.sin(psi), np.cos(psi)

@@ -21,12 +21,11 @@ from common.errors import UserError
 from sim import model as _model
 from sim.ai import CharacterAI
 from sim.config import TABLES, SimConfig
-from sim.controller import Controller, Kinematics
+from sim.controller import Controller, Kinematics, Support
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import ProxyBody, build_model
-from sim.state import UPRIGHT, CharacterState, rigid_body_angles
+from sim.state import UPRIGHT, CharacterState
 
-CONTACT_TOLERANCE = 0.03  # m: soles this close to the floor count as standing on it
 _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
 # MuJoCo warnings whose ``lastinfo`` is the index of the DOF that went bad
 _DOF_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -36,7 +35,7 @@ _DOF_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQ
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 # World attributes that are the world's structure or views into MuJoCo's data, not its state
 _STRUCTURE = frozenset(("cfg", "n", "model", "layout", "data", "_xpos", "_xquat", "_xmat",
-                        "_qvel", "_xfrc", "_warnings"))
+                        "_qvel", "_xfrc", "_warnings", "_geom_owner"))
 LIVE_TABLES = ("controller", "ai", "impacts")
 """The config tables a running world takes over (:meth:`World.reconfigure`); the others
 (and ``[controller] enabled``) build the model or decide what exists: a new world."""
@@ -91,11 +90,18 @@ class World:
         self.failed: str | None = None  # why the world stopped for good (UnstableSimulation)
         self.failed_at = 0.0
         self.mj_step_ns = 0  # how long the last bare mj_step took (the loop's yardstick)
+        # Which character owns each geom (n: none), to sum the floor's contact forces.
+        self._geom_owner = np.full(self.model.ngeom, n, dtype=np.int64)
+        self._geom_owner[self.layout.char_geoms] = np.arange(n)[:, None]
         mujoco.mj_forward(self.model, self.data)
         self._check_warnings(0.0)
         self._kin = self._read_kinematics()
+        # The floor's support as the last physics step left it: the controller's f_N and α
+        # (kept as state, so that a restored world reads exactly what it read then).
+        self._support = self.support()
         if self.controller is not None:
             self._set_friction(self.controller.state != UPRIGHT)
+            self.controller.plant_feet(np.ones(n, dtype=bool), self._kin)
 
     @property
     def time(self) -> float:
@@ -124,6 +130,11 @@ class World:
         self._qvel[ids] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self._kin = self._read_kinematics()
+        self._support = self.support()
+        if self.controller is not None:  # standing where it was put, on a foot under it
+            placed = np.zeros(self.n, dtype=bool)
+            placed[ids] = True
+            self.controller.plant_feet(placed, self._kin)
 
     def schedule_impact(self, impact: Impact) -> None:
         """Apply ``impact`` when the simulated clock reaches ``impact.at``."""
@@ -200,19 +211,21 @@ class World:
         if self.controller is not None:
             ctrl = self.controller
             changed = ctrl.update_states(t, kin, self.ai.behavior)
-            if changed.any():
+            if np.count_nonzero(changed):
                 self._set_friction(ctrl.state != UPRIGHT)
             v_target, heading_goal = self.ai.update(t, kin, ctrl)
-            force, torque = ctrl.wrench(t, kin, v_target, heading_goal, self._in_contact(kin))
+            force, torque = ctrl.wrench(t, kin, v_target, heading_goal, self._support)
         self._add_external(t, kin, force, torque)
         self._xfrc[:, :3] = force
         self._xfrc[:, 3:] = torque
         t0 = time.perf_counter_ns()
         mujoco.mj_step(self.model, self.data)
         self.mj_step_ns = time.perf_counter_ns() - t0
-        if self._warnings.any():
+        if np.count_nonzero(self._warnings):
             self._check_warnings(t)
         self._kin = self._read_kinematics()
+        if self.controller is not None:
+            self._support = self.support()
 
     def _check_warnings(self, t: float) -> None:
         """Raise :class:`UnstableSimulation` if MuJoCo warned: naming the time, the body
@@ -251,17 +264,18 @@ class World:
             self.step()
 
     def _add_external(self, t: float, kin: Kinematics, force, torque) -> None:
-        """Add held device forces and active impacts to the wrench; record what acted."""
-        if self.held_torque.any():
+        """Add held device forces and active impacts to the wrench; record what acted.
+        (np.count_nonzero, not .any(): a tenth of the cost on these small arrays.)"""
+        if np.count_nonzero(self.held_torque):
             torque += self.held_torque
-        held = self.held_force.any(axis=1)
         imp = self._impacts
         active = imp.active(t, self.dt)
-        if not held.any() and active is None:
-            if self.applied_force.any():
+        if active is None and not np.count_nonzero(self.held_force):
+            if np.count_nonzero(self.applied_force):
                 self.applied_force = np.zeros((self.n, 3))
                 self.applied_point = np.zeros((self.n, 3))
             return
+        held = self.held_force.any(axis=1)
         ext_f = self.held_force.copy()
         ext_p = np.where(held[:, None], self.held_point, 0.0)
         torque[held] += np.cross(self.held_point[held] - kin.r[held], self.held_force[held])
@@ -281,9 +295,31 @@ class World:
         self.applied_force = ext_f
         self.applied_point = ext_p
 
-    def _in_contact(self, kin: Kinematics) -> np.ndarray:
-        sole_y = kin.r[:, 1] - self.cfg.character.com_height * kin.rot[:, 1, 1]
-        return sole_y < CONTACT_TOLERANCE
+    def support(self, kin: Kinematics | None = None) -> Support:
+        """f_N and its point α for each character: the floor's normal contact forces of the
+        last physics step (an elliptic cone's first row), summed over its geoms, acting on
+        the floor plane (y = 0) at their force-weighted mean. Characters with none (in the
+        air) get f_N = 0 at their soles."""
+        n, d, floor = self.n, self.data, self.layout.floor_geom
+        kin = self._kin if kin is None else kin
+        point = np.zeros((n, 3))
+        if not d.nefc or floor < 0:
+            return Support(np.zeros(n), kin.r - self.cfg.character.com_height * kin.rot[:, :, 1])
+        con = d.contact
+        geom, pos = con.geom, con.pos
+        # The floor's partner in each contact (MuJoCo puts a plane first), n for contacts
+        # without the floor; a contact that is no constraint (address -1) has no force.
+        owner = np.where(geom[:, 0] == floor, self._geom_owner[geom[:, 1]], n)
+        adr = con.efc_address
+        fn = np.where(adr >= 0, d.efc_force[adr], 0.0)
+        normal = np.bincount(owner, weights=fn, minlength=n + 1)[:n]
+        inverse = 1.0 / np.maximum(normal, 1e-12)
+        point[:, 0] = np.bincount(owner, weights=pos[:, 0] * fn, minlength=n + 1)[:n] * inverse
+        point[:, 2] = np.bincount(owner, weights=pos[:, 2] * fn, minlength=n + 1)[:n] * inverse
+        air = normal <= 0.0
+        if np.count_nonzero(air):
+            point[air] = (kin.r - self.cfg.character.com_height * kin.rot[:, :, 1])[air]
+        return Support(normal, point)
 
     def _set_friction(self, on: np.ndarray) -> None:
         """Frictionless while upright (the controller's f_F is the floor reaction), the
@@ -297,13 +333,9 @@ class World:
 
     def _read_kinematics(self) -> Kinematics:
         rot = self._xmat.copy()
-        quat = self._xquat.copy()
-        omega = np.einsum("nij,nj->ni", rot, self._qvel[:, 3:])
-        theta, theta_dot, exc, ezc = rigid_body_angles(rot, quat, omega)
-        return Kinematics(
-            r=self._xpos.copy(), v=self._qvel[:, :3].copy(), quat=quat, rot=rot, omega=omega,
-            theta=theta, theta_dot=theta_dot, exc=exc, ezc=ezc,
-        )
+        omega = np.matmul(rot, self._qvel[:, 3:, None])[:, :, 0]
+        return Kinematics(r=self._xpos.copy(), v=self._qvel[:, :3].copy(),
+                          quat=self._xquat.copy(), rot=rot, omega=omega)
 
     # -- outputs ------------------------------------------------------------------------
     def state(self) -> CharacterState:

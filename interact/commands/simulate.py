@@ -19,7 +19,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "deterministically. SPEC is key=value pairs separated by commas: at (s), "
             "force (N, or a preset: weak, strong), duration (s), h (m above the floor), "
             "pos (deg, azimuth from the front, counter-clockwise from above), "
-            "dir (deg, turn from the inward normal), id (character)."
+            "dir (deg, turn from the inward radial), id (character)."
         ),
     )
     p.add_argument("--config", help="simulation config TOML (default: configs/paper.toml)")

@@ -223,8 +223,7 @@ def nominal_push(cfg, c: Condition) -> tuple[np.ndarray, np.ndarray]:
 
 def same_push(cfg, a: Condition, b: Condition) -> bool:
     """Whether two conditions push the same point with the same force: then no viewer, and
-    no observer, can tell them apart (at h = 0 the point is on the body's axis whatever
-    θpos is)."""
+    no observer, can tell them apart."""
     (pa, fa), (pb, fb) = nominal_push(cfg, a), nominal_push(cfg, b)
     return bool(np.allclose(pa, pb, atol=1e-6) and np.allclose(fa, fb, atol=1e-6))
 

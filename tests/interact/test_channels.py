@@ -2,7 +2,7 @@
 the code before them (tests/interact/data/recorded_before_channels.mcap, written by main at
 a91e98f: two characters, scripted impacts at 250 Hz on character 1, mock://handle pushing
 character 0 through its proxy, pause at tick 500, resume at 560, 1.2 s paced on the
-simulated clock) reads, replays and exports as it did."""
+simulated clock) reads and exports as it did, and replays its inputs on today's physics."""
 
 from __future__ import annotations
 
@@ -72,7 +72,11 @@ def _rows_of(ours, m):
                          m["coupled"])], []
 
 
-def test_the_old_recording_replays_identically(tmp_path):
+def test_the_old_recording_replays_its_inputs_identically(tmp_path):
+    """Its config names settings retired since (the LQR controller's, issue 17): they are
+    skipped, and the recorded inputs drive today's physics. So the device samples and the
+    commands come back identical, and every channel has its messages; the motion they cause
+    is today's (a recording made now replays to its state identically: test_replay.py)."""
     plan = plan_from_mcap(OLD)
     assert plan.ticks == 1200 and plan.commands_at == [(500, "pause"), (560, "resume")]
     again = tmp_path / "again.mcap"
@@ -81,19 +85,18 @@ def test_the_old_recording_replays_identically(tmp_path):
                                max_ticks=plan.ticks, record=str(again),
                                commands_at=plan.commands_at))
     a, b = read_recording(OLD), read_recording(again)
-    for topic in ("/characters/state", "/forces/feedback", "/devices/0/samples",
-                  "/devices/1/samples"):
+    for topic in ("/devices/0/samples", "/devices/1/samples"):
         assert a.topic(topic) == b.topic(topic), topic
-    # /forces/applied now also says the impulse of each entry (force x dt): the rest is as
-    # recorded, the samples sitting on the ticks' grid (the impulse of a 250 Hz device held
-    # over each 1 ms step is its force's)
-    new = b.topic("/forces/applied")
-    for m in new:
+    # /forces/applied now also says the impulse of each entry (force x dt), the samples
+    # sitting on the ticks' grid (the impulse of a 250 Hz device held over each 1 ms step is
+    # its force's); the forces are today's (the handle acts through the moving body)
+    for m in b.topic("/forces/applied"):
         for e in m["routes"] + m["characters"]:
-            assert e.pop("impulse") == [x * 0.001 for x in e["force"]]
-    assert a.topic("/forces/applied") == new
+            assert e["impulse"] == [x * 0.001 for x in e["force"]]
     assert events.commands(b.topic("/session/events")) == plan.commands_at
-    assert validate_recording(again)["/forces/feedback"] == 1141
+    counts = validate_recording(again)  # (loop stats count wall time; newer channels too)
+    assert {k: counts[k] for k in OLD_COUNTS if k != "/session/loop"} == {
+        k: v for k, v in OLD_COUNTS.items() if k != "/session/loop"}
 
 
 def test_the_old_recording_exports_and_loads_as_a_trajectory(tmp_path):

@@ -72,7 +72,7 @@ def test_csv_single_push_is_the_sims_push(tmp_path, cli, cfg):
     """A CSV force log with one push (world frame, point on the chest)
     replays into the push `interact simulate --impact` describes: the character steps back
     with it and stays upright."""
-    p = surface_point(cfg.character, 1.0, 0.0)[0] + [0.0, cfg.character.com_height, 0.0]
+    p = surface_point(cfg.character, 1.0, 0.0) + [0.0, cfg.character.com_height, 0.0]
     log = tmp_path / "push.csv"
     log.write_text("# a push from another lab\nt,fx,fy,fz,px,py,pz\n0,0,0,0,0,0,0\n"
                    f"1.0,0,0,{-PUSH},{p[0]},{p[1]},{p[2]}\n1.1,0,0,0,0,0,0\n")

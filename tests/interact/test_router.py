@@ -95,7 +95,7 @@ def test_frames_and_body_points(cfg):
     np.testing.assert_allclose(w.force[0], [0, 0, -10])  # world frame: as given
     np.testing.assert_allclose(w.point[0], st.r[0] + rot @ [0, 0.2, 0.1])
     np.testing.assert_allclose(w.force[1], rot @ [0, 0, -10], atol=1e-12)  # body frame
-    p_body = surface_point(ch, 1.0, math.radians(90.0))[0]
+    p_body = surface_point(ch, 1.0, math.radians(90.0))
     np.testing.assert_allclose(w.point[1], st.r[1] + rot @ p_body)
     np.testing.assert_allclose(w.force[2], [-10, 0, 0], atol=1e-12)  # heading: e_zc = +x
     np.testing.assert_allclose(w.point[2], st.r[2])  # default: the centre of mass
@@ -226,7 +226,7 @@ def test_impulse_survives_any_loop_timing(cfg):
     rot = st.rot[0]
     want = rot @ (f_s[:-1] * np.diff(t_s)[:, None] * 1e-9).sum(axis=0)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
-    arm = rot @ surface_point(cfg.character, 1.0, math.radians(30.0))[0]
+    arm = rot @ surface_point(cfg.character, 1.0, math.radians(30.0))
     np.testing.assert_allclose(moment, np.cross(arm, want), rtol=1e-9, atol=1e-12)
 
 

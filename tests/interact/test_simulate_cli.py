@@ -57,7 +57,7 @@ def test_malformed_config_is_one_line(tmp_path, capsys):
     code, _, err = run_cli(["simulate", "--config", str(bad)], capsys)
     assert code == 2 and err.count("\n") == 1
     assert f"{bad}: [character] mass = -3: must be > 0" in err
-    bad.write_text("[controller]\nq_tilt = 1\nfoo = 2\n")
+    bad.write_text("[controller]\ntrunk_kp = 1\nfoo = 2\n")
     code, _, err = run_cli(["simulate", "--config", str(bad)], capsys)
     assert code == 2 and "[controller] foo: unknown key" in err
     bad.write_text("[world\n")

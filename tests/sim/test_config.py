@@ -39,8 +39,8 @@ def test_every_setting_says_its_range_or_meaning():
 
 def test_a_partial_file_keeps_the_other_defaults_and_reads_degrees():
     cfg = config_from_section(parse_toml_text(
-        "[controller]\nlying_kp = 10.0\nfall_tilt_deg = 30\n", "my.toml"))
-    assert cfg.controller == replace(ControllerConfig(), lying_kp=10.0,
+        "[controller]\nlying_kd = 10.0\nfall_tilt_deg = 30\n", "my.toml"))
+    assert cfg.controller == replace(ControllerConfig(), lying_kd=10.0,
                                      fall_tilt=math.radians(30.0))
 
 
@@ -57,6 +57,8 @@ def test_a_partial_file_keeps_the_other_defaults_and_reads_degrees():
     ("[world]\ndt = 'fast'\n", "[world] dt = 'fast': must be a number"),
     ("[ai]\nwalk_sped = 1.0\n", "[ai] walk_sped: unknown key"),
     ("[impacts]\nduration = 0.0\n", "[impacts] duration = 0.0: must be > 0"),
+    ("[controller]\nq_tilt = 400.0\n", "[controller] q_tilt = 400.0: retired with the LQR "
+                                         "controller: remove it"),
 ])
 def test_bad_values_name_the_file_table_and_key(text, message):
     with pytest.raises(ConfigError) as e:

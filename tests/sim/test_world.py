@@ -77,12 +77,12 @@ def test_strong_push_falls_lies_stands_up_and_ends_upright(paper_runs):
 def test_off_axis_push_turns_it_in_the_sense_of_the_torque(paper_runs):
     # dir = +45 deg turns the force toward the character's right at the chest front, so the
     # torque about +y is negative: a clockwise turn seen from above, which increases theta_y.
-    for strength in ("weak", "strong"):
-        plus = paper_runs[f"{strength}_turn_plus"].theta[-1, 1]
-        minus = paper_runs[f"{strength}_turn_minus"].theta[-1, 1]
-        assert plus > np.radians(0.5), (strength, plus)
-        assert minus < -np.radians(0.5), (strength, minus)
-        assert np.isclose(plus, -minus, rtol=0.05)
+    # (A strong push falls; its turn is judged where the trunk lands, in test_reactions.py.)
+    plus = paper_runs["weak_turn_plus"].theta[-1, 1]
+    minus = paper_runs["weak_turn_minus"].theta[-1, 1]
+    assert plus > np.radians(0.5), plus
+    assert minus < -np.radians(0.5), minus
+    assert np.isclose(plus, -minus, rtol=0.05)
 
 
 def test_peak_tilt_grows_with_push_height_and_reverses_below_the_com(paper_runs, push_heights):
@@ -193,3 +193,22 @@ def test_a_placed_turned_character_reacts_like_the_grid_one_turned(isolated_conf
     assert np.linalg.norm(d0[[0, 2]]) > 0.05
     assert np.allclose(d1, turned, atol=2e-3)
     assert abs((s.theta[1, 1] - heading) - s.theta[0, 1]) < 1e-2
+
+
+def test_the_normal_force_is_measured_from_the_floor_contacts():
+    """f_N is what MuJoCo's floor contacts carry, not M g: it grows under a downward push
+    and vanishes in the air; α is where it acts, under the feet."""
+    cfg = load_sim_config()
+    world = World(cfg, 2)
+    world.run(0.5)
+    weight = cfg.character.mass * cfg.world.gravity
+    support = world.support()
+    np.testing.assert_allclose(support.normal, weight, rtol=0.01)
+    np.testing.assert_allclose(support.point[:, ::2], world.state().r[:, ::2], atol=1e-3)
+    world.set_external_force([0], [[0.0, -200.0, 0.0]], world.state().r[:1])
+    world.run(0.2)
+    support = world.support()
+    np.testing.assert_allclose(support.normal, [weight + 200.0, weight], rtol=0.01)
+    world.set_external_force([1], [[0.0, 2.0 * weight, 0.0]], world.state().r[1:])
+    world.run(0.3)
+    assert world.support().normal[1] == 0.0

@@ -68,14 +68,14 @@ def test_reconfigure_takes_the_gains_and_keeps_the_state(cfg):
         world.step()
     state, since = ctrl.state.copy(), ctrl.state_since.copy()
     assert state[0] != UPRIGHT
-    gains = ctrl.k_sagittal.copy()
-    new = replace(cfg, controller=replace(cfg.controller, q_tilt=900.0),
+    gains = ctrl.gains
+    new = replace(cfg, controller=replace(cfg.controller, trunk_kp=60.0),
                   ai=replace(cfg.ai, fallen_wait=3.0),
                   character=replace(cfg.character, mass=50.0))
     assert world.reconfigure(new) == ["character"]
     assert world.controller is ctrl and world.cfg.character == cfg.character
-    assert not np.allclose(ctrl.k_sagittal, gains)
-    assert ctrl.cfg.controller.q_tilt == 900.0 and world.ai.cfg.ai.fallen_wait == 3.0
+    assert ctrl.gains != gains
+    assert ctrl.cfg.controller.trunk_kp == 60.0 and world.ai.cfg.ai.fallen_wait == 3.0
     np.testing.assert_array_equal(ctrl.state, state)
     np.testing.assert_array_equal(ctrl.state_since, since)
     off = replace(cfg, controller=replace(cfg.controller, enabled=False))
@@ -87,12 +87,12 @@ def test_a_restored_push_runs_with_the_settings_of_now(cfg):
     world = World(cfg, 2)
     saved = world.save_state()
     before = _push_and_watch(world, 800)
-    world.reconfigure(replace(cfg, controller=replace(cfg.controller, q_tilt=900.0)))
+    world.reconfigure(replace(cfg, controller=replace(cfg.controller, trunk_kp=60.0)))
     world.restore_state(saved)
-    assert world.controller.cfg.controller.q_tilt == 900.0
+    assert world.controller.cfg.controller.trunk_kp == 60.0
     after = _push_and_watch(world, 800)
     assert not np.array_equal(after, before)
-    fresh = World(replace(cfg, controller=replace(cfg.controller, q_tilt=900.0)), 2)
+    fresh = World(replace(cfg, controller=replace(cfg.controller, trunk_kp=60.0)), 2)
     np.testing.assert_array_equal(_push_and_watch(fresh, 800), after)
 
 

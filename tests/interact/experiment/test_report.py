@@ -13,10 +13,12 @@ def by_label(label):
     return next(c for c in figure9_grid() if c.label == label)
 
 
-def test_at_the_soles_pos_changes_nothing_but_the_direction(cfg):
-    # h = 0 is the bottom of the feet, on the body's axis: θpos only turns the force
-    assert same_push(cfg, by_label("pos=-45 dir=+0 h=0.0 weak"),
-                     by_label("pos=+0 dir=-45 h=0.0 weak"))
+def test_the_same_push_is_the_same_point_and_force(cfg):
+    # At h = 0 the point is on the feet's outline (issue 17), so θpos moves it there too:
+    # the same absolute direction from two azimuths is another push at every height.
+    a = by_label("pos=-45 dir=+0 h=0.0 weak")
+    assert same_push(cfg, a, by_label("pos=-45 dir=+0 h=0.0 weak"))
+    assert not same_push(cfg, a, by_label("pos=+0 dir=-45 h=0.0 weak"))
     assert not same_push(cfg, by_label("pos=-45 dir=+0 h=1.0 weak"),
                          by_label("pos=+0 dir=-45 h=1.0 weak"))
     assert not same_push(cfg, by_label("pos=-45 dir=+0 h=0.0 weak"),
@@ -33,8 +35,7 @@ def test_findings_and_confusions_name_the_confused_conditions(cfg):
                  ("pos", "dir_plus_pos", "h", "force")}
     lines = findings(cfg, conditions, predicted)
     assert lines[0] == ("θpos: 2 of 6 wrong — 100% at h=0.0 (which is 67% of the trials); "
-                        "100% at weak (which is 67% of the trials); 2 between conditions that "
-                        "push the same point with the same force.")
+                        "100% at weak (which is 67% of the trials).")
     assert lines[1] == "θdir+θpos: no errors."
     (m,) = confusions(conditions, predicted)
     assert (m.true, m.taken_for, m.count, m.of, m.wrong) == (a, b.label, 2, 3, ["θpos"])
