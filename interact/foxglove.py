@@ -22,7 +22,7 @@ import numpy as np
 
 from common.errors import UserError
 from interact import channels
-from interact.channels.scene import BodyShape
+from sim.body import BodyShape
 
 DEFAULT_ADDRESS = "127.0.0.1:8765"
 LIVE_RATE_HZ = 60.0
@@ -52,7 +52,7 @@ class FoxgloveScene:
         self.world = world
         self.haptics = haptics
         self.proxy_radius = proxy_radius
-        self.shape = BodyShape.of_world(world)
+        self.shape = BodyShape.of_character(world.cfg.character)
         self.ids = list(range(world.n))
         self.bodies = channels.scene.bodies(self.shape, self.ids)
 

@@ -5,7 +5,8 @@ so drawing never holds the loop's GIL. Each frame takes the latest shared-memory
 turns it into a :class:`render.snapshot.Snapshot` (characters, force arrows, the proxies of
 haptic handles, the HUD) and draws it; window keys become session commands (space:
 pause/resume, R: reset, S: slow motion x0.25, I: the paper's impacts on and off, P: replay
-the last push (interact.last_push), Esc: stop); mouse drags reach the session's
+the last push (interact.last_push), Esc: stop; O, the physics overlay, is the window's own);
+mouse drags reach the session's
 ``mouse://`` device through a multiprocessing queue (devices/drivers/mouse.py feeds). The
 window reloads the keyframe set and the session config when they are saved
 (render.live_keyframes, interact.live_config).
@@ -91,10 +92,18 @@ def render_snapshot(s: LoopSnapshot, labels: dict[int, str] | None = None,
     return Snapshot(t=s.sim_time, r=s.r, quat=s.quat, rdot=s.rdot, theta=s.theta,
                     state=[STATE_NAMES[k] for k in s.state.tolist()],
                     behavior=[BEHAVIOR_NAMES[k] for k in s.behavior.tolist()],
-                    force=s.force, point=s.point,
+                    force=s.force, point=s.point, contacts=s.contacts,
                     proxy=s.proxy[has_proxy] if has_proxy.any() else None,
                     proxy_radius=s.proxy_radius[has_proxy],
                     status=status_lines(s, labels) + (hint or []))
+
+
+def physics_overlay(opts: SessionOptions, on: bool) -> Any:
+    """The physics overlay (render.overlay) of the session's world, shown from the start
+    when ``on`` (the window's O key toggles it)."""
+    from render.overlay import PhysicsOverlay
+
+    return PhysicsOverlay.of_config(opts.sim, on=on)
 
 
 def keyframe_poser(keyframes: str | None = None) -> Any:
@@ -128,7 +137,8 @@ class LiveView:
 
     def __init__(self, proc: SessionProcess, size: tuple[int, int] = (1280, 720),
                  title: str = "interact run", hint: list[str] | None = None,
-                 visible: bool = True, keyframes: str | None = None) -> None:
+                 visible: bool = True, keyframes: str | None = None,
+                 overlay: bool = False) -> None:
         from devices.drivers.mouse import PokeFeed
         from interact.live_config import LiveConfig
         from render.live_keyframes import LiveKeyframes
@@ -146,7 +156,9 @@ class LiveView:
         poker = Poker((PokeFeed(proc.feed_queue(feeds[0])) if feeds else self.local).send)
         self.keyframes = LiveKeyframes(keyframes)  # edited, saved and reloaded while it runs
         self.config = LiveConfig(proc.opts.sim)  # the session config, likewise
-        self.win = Window(size, title=title, builder=SceneBuilder(skeleton=self._skeleton()),
+        self.overlay = physics_overlay(proc.opts, overlay)
+        self.win = Window(size, title=title, builder=SceneBuilder(skeleton=self._skeleton(),
+                                                                  overlay=self.overlay),
                           poker=poker, visible=visible)
         self.last: LoopSnapshot | None = None
         self.drawn: Any = None  # the last render snapshot drawn
@@ -164,7 +176,8 @@ class LiveView:
         if skel is not None and skel is not self.win.builder.skeleton:
             from render.snapshot import SceneBuilder
 
-            self.win.builder = SceneBuilder(skeleton=skel)  # the reloaded set's skeleton
+            self.win.builder = SceneBuilder(skeleton=skel,  # the reloaded set's skeleton
+                                            overlay=self.overlay)
         if snap is not None:
             self.last = snap
             self.win.paused = snap.paused  # the HUD says what the session does
@@ -229,17 +242,19 @@ class LiveView:
 
 
 def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact run",
-                 hint: list[str] | None = None, keyframes: str | None = None
-                 ) -> SessionResult | None:
+                 hint: list[str] | None = None, keyframes: str | None = None,
+                 overlay: bool = False) -> SessionResult | None:
     """The session in a child process, the window here; returns when either ends.
     ``live``: add the window's devices (the mouse, the impacts key); not for replays, which
-    replay what was recorded. ``keyframes``: the keyframe set that poses the characters."""
+    replay what was recorded. ``keyframes``: the keyframe set that poses the characters;
+    ``overlay``: the physics overlay on from the start."""
     if live:
         opts = with_window_devices(opts)
     keyframe_poser(keyframes)  # a bad set is refused before the session starts
     proc = SessionProcess(opts, feeds=mouse_feeds(opts)).start()
     try:
-        with LiveView(proc, title=title, hint=hint, keyframes=keyframes) as view:
+        with LiveView(proc, title=title, hint=hint, keyframes=keyframes,
+                      overlay=overlay) as view:
             view.run()
     finally:
         result = proc.stop()  # also on Ctrl-C here: the child closes its recording
@@ -247,14 +262,15 @@ def run_windowed(opts: SessionOptions, live: bool = True, title: str = "interact
     return _checked(proc, result)
 
 
-def run_video(opts: SessionOptions, path: str, keyframes: str | None = None
-              ) -> SessionResult | None:
+def run_video(opts: SessionOptions, path: str, keyframes: str | None = None,
+              overlay: bool = False) -> SessionResult | None:
     """The session in a child process; here, its snapshots rendered headless into ``path``
-    (posed by the keyframe set ``keyframes``)."""
+    (posed by the keyframe set ``keyframes``, with the physics ``overlay`` if asked)."""
     from render.live import LiveVideo
 
     # the video first: an output that cannot be written is refused before the session runs
-    with LiveVideo(path, fps=FPS, pose_fn=keyframe_poser(keyframes)) as video:
+    with LiveVideo(path, fps=FPS, pose_fn=keyframe_poser(keyframes),
+                   overlay=physics_overlay(opts, overlay)) as video:
         proc = SessionProcess(opts).start()
         try:
             while proc.running:

@@ -17,7 +17,9 @@ commanded (N, the handle's mount target frame); and the loop's ``tick``, ``sim_t
 (interact.last_push): ``pushes`` begun, ``replays`` started, whether the world shows a
 replay of the last push (``replaying``, until the next push begins) and the simulated time
 ``push_t`` the last push began. ``status`` is a short JSON text (device names and
-counters), updated about once a second.
+counters), updated about once a second. What the physics overlay draws (sim.contacts: each
+character's ``cop``, ``floor_fn``, ``foot``, ``contact_points``, ``contact_forces``) is
+published only with some snapshots (the window's frame rate is enough) and stays between.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from multiprocessing import shared_memory
 from typing import Any
 
 import numpy as np
+
+from sim.contacts import CONTACT_SLOTS, Contacts
 
 _STATUS_BYTES = 8192
 # name -> (dtype, shape given (N, D))
@@ -52,6 +56,11 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
     ("proxy", "f8", lambda n, d: (d, 3)),
     ("proxy_radius", "f8", lambda n, d: (d,)),
     ("feedback", "f8", lambda n, d: (d, 3)),
+    ("cop", "f8", lambda n, d: (n, 2)),
+    ("floor_fn", "f8", lambda n, d: (n,)),
+    ("foot", "f8", lambda n, d: (n, 2)),
+    ("contact_points", "f8", lambda n, d: (n, CONTACT_SLOTS, 3)),
+    ("contact_forces", "f8", lambda n, d: (n, CONTACT_SLOTS, 3)),
 )
 # proxy_state of a device: no proxy (a force device), released, coupled
 NO_PROXY, RELEASED, COUPLED = 0, 1, 2
@@ -89,12 +98,22 @@ class LoopSnapshot:
     proxy: np.ndarray
     proxy_radius: np.ndarray
     feedback: np.ndarray
+    cop: np.ndarray
+    floor_fn: np.ndarray
+    foot: np.ndarray
+    contact_points: np.ndarray
+    contact_forces: np.ndarray
     status: dict[str, Any]
     pushes: int = 0
     replays: int = 0
     replaying: bool = False
     push_t: float = 0.0
     target_rate_hz: float = 0.0  # the rate asked for (the HUD shows it beside the achieved)
+
+    @property
+    def contacts(self) -> Contacts:
+        return Contacts(self.contact_points, self.contact_forces, self.cop, self.floor_fn,
+                        self.foot)
 
 
 def _layout(n: int, d: int) -> tuple[dict[str, tuple[int, str, tuple[int, ...]]], int]:
@@ -139,9 +158,10 @@ class SnapshotBuffer:
                 running: bool = True, status: dict[str, Any] | None = None,
                 devices: dict[str, np.ndarray] | None = None,
                 push: tuple[int, int, bool, float] = (0, 0, False, 0.0),
-                target_rate_hz: float = 0.0) -> None:
+                target_rate_hz: float = 0.0, contacts: Contacts | None = None) -> None:
         """``devices``: the optional per-device fields (``device_off``, ``proxy_state``,
-        ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was.
+        ``proxy``, ``proxy_radius``, ``feedback``); what is not given stays as it was, and
+        so do the ``contacts`` (``World.contacts()``) when not given.
         ``push``: (pushes, replays, replaying, push_t) of the last push."""
         hi, a = self._hi, self._a
         hi[0] += 1  # odd: writing
@@ -167,6 +187,10 @@ class SnapshotBuffer:
         a["route_active"][:] = route_active
         for k, v in (devices or {}).items():
             a[k][:] = v
+        if contacts is not None:
+            a["cop"][:], a["floor_fn"][:], a["foot"][:] = contacts.cop, contacts.normal, \
+                contacts.foot
+            a["contact_points"][:], a["contact_forces"][:] = contacts.point, contacts.force
         if status is not None:
             raw = json.dumps(status, separators=(",", ":")).encode()[:_STATUS_BYTES]
             self._status[: len(raw)] = np.frombuffer(raw, np.uint8)

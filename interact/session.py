@@ -58,6 +58,7 @@ from sim.world import World
 APPLIED, FEEDBACK, STATE, EVENTS, LOOP = (c.CHANNEL.topic for c in (
     channels.applied, channels.feedback, channels.state, channels.events, channels.loop))
 COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not a route
+CONTACTS_EVERY = 4  # snapshots per contacts published (the overlay's ~60 Hz, not per tick)
 
 
 @dataclass(eq=False)
@@ -169,6 +170,7 @@ class Session:
         self._pacer: Pacer | None = None
         self._last_status: dict[str, Any] | None = None
         self._status_shown: dict[str, Any] | None = None
+        self._published = 0  # snapshots published
         paced = opts.clock == "wall" or opts.speed is not None
         self.realtime = Realtime(fifo=opts.clock == "wall" and opts.loop.realtime) \
             if paced else None
@@ -494,7 +496,8 @@ class Session:
                 for row in channels.applied.rows(applied, tick, t_loop):
                     rec.add_row(APPLIED, t_loop_ns, row)
         if self.steps % state_every == 0 and rec is not None:
-            rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop))
+            rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop,
+                                                             world.contacts()))
         if self.steps % self._scene_every == 0 and rec is not None:
             for topic, msg in self._foxglove_messages(t_loop, rec.t0_unix_ns + t_loop_ns):
                 rec.write(topic, t_loop_ns, msg)
@@ -538,7 +541,8 @@ class Session:
         state = world.state()
         if self.trajectory is not None:
             try:
-                self.trajectory.write(state, world.applied_force, world.applied_point)
+                self.trajectory.write(state, world.applied_force, world.applied_point,
+                                      world.contacts())
             except OSError as exc:  # a full disk: the session stops, --out is not written
                 raise cannot_write(self.opts.trajectory_out, exc, "--out") from None
         if self.on_sample is not None:
@@ -738,7 +742,10 @@ class Session:
             overruns=self.stats.overruns_1ms, paused=self.paused, running=running,
             status=status if fresh else None, devices=self._device_snapshot(),
             push=(lp.pushes, lp.replays, lp.replaying, lp.t0),
-            target_rate_hz=1.0 / self.dt)
+            target_rate_hz=1.0 / self.dt,
+            contacts=self.world.contacts() if self._published % CONTACTS_EVERY == 0 or
+            not running else None)
+        self._published += 1
 
     def _device_snapshot(self) -> dict[str, np.ndarray]:
         """The per-device snapshot fields: switched off, and the proxies of handles."""

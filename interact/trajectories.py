@@ -14,7 +14,9 @@ import numpy as np
 from common.errors import UserError
 from interact.channels import applied, state
 from interact.recorder import read_recording
+from interact.session_config import load_session_config
 from render.trajectory import Trajectory
+from sim.config import SimConfig, load_sim_config
 from sim.trajectory import read_trajectory
 
 
@@ -54,4 +56,16 @@ def trajectory_from_recording(path: str | Path, allow_damaged: bool = False) -> 
     return Trajectory(t, ids, state.column(states, "r", float), quat,
                       state.column(states, "rdot", float), state.column(states, "theta", float),
                       force, point, state.column(states, "state", object),
-                      state.column(states, "behavior", object), str(path))
+                      state.column(states, "behavior", object), str(path),
+                      contacts=state.contacts_of(states))
+
+
+def trajectory_config(path: str | Path, config: str | None = None) -> SimConfig:
+    """The simulation config a trajectory was made with, as far as it is known: ``config``
+    when given, else a recording's own (embedded in it), else the shipped default (a CSV
+    does not say)."""
+    if config is None and Path(path).suffix.lower() == ".mcap":
+        rec = read_recording(path, topics=set())
+        return load_session_config(None, rec.session.get("config_toml", ""),
+                                   origin=f"{path} (recorded config)")[0]
+    return load_sim_config(config)

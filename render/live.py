@@ -16,7 +16,8 @@ import numpy as np
 
 from render.camera import Camera
 from render.offscreen import Offscreen, VideoWriter
-from render.snapshot import PoseSource, SceneBuilder, Snapshot, hud_blocks
+from render.overlay import PhysicsOverlay
+from render.snapshot import PoseSource, SceneBuilder, Snapshot
 
 
 class LiveVideo:
@@ -26,10 +27,10 @@ class LiveVideo:
     def __init__(self, path: str | Path, size: tuple[int, int] = (1280, 720),
                  fps: float = 60.0, camera: Camera | None = None,
                  pose_fn: PoseSource | None = None,
-                 samples: int = 0) -> None:
+                 samples: int = 0, overlay: PhysicsOverlay | None = None) -> None:
         self.fps = fps
         self.camera = camera or Camera()
-        self.builder = SceneBuilder(pose_fn=pose_fn)
+        self.builder = SceneBuilder(pose_fn=pose_fn, overlay=overlay)
         self.writer = VideoWriter(path, size, fps)
         self.off = Offscreen(size, samples=samples)
         self._next_t: float | None = None
@@ -46,7 +47,7 @@ class LiveVideo:
         if self.camera.follow and snap.n:
             c = np.asarray(snap.r, float).mean(axis=0)
             self.camera.target = np.array([c[0], 0.75, c[2]])
-        image = self.off.render(self.builder.build(snap, hud_blocks(snap)), self.camera)
+        image = self.off.render(self.builder.build(snap), self.camera)
         period = 1.0 / self.fps
         slots = 1 if self._next_t is None else int((snap.t - self._next_t) / period + 1e-9) + 1
         for _ in range(max(slots, 1)):

@@ -191,12 +191,14 @@ class Renderer:
         self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
         ctx.depth_func = "<"
 
-        # 5. on top of everything (a push from behind stays visible): arrows, then the
-        # overlay's markers, blended by their alpha (held arrows fade out)
+        # 5. on top of everything (a push from behind stays visible): the physics overlay's
+        # translucent bodies, arrows, then the markers, blended by their alpha (held arrows
+        # fade out)
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.CULL_FACE)
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        self.capsule_lods[0][0].draw(scene.overlay)
         self.arrow.draw(scene.arrows)
         self.capsule_lods[0][0].draw(scene.on_top)
         ctx.disable(moderngl.BLEND)

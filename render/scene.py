@@ -133,6 +133,7 @@ class Scene:
     boxes: np.ndarray = field(default_factory=_empty)
     arrows: np.ndarray = field(default_factory=_empty)
     on_top: np.ndarray = field(default_factory=_empty)  # capsule-mesh markers over everything
+    overlay: np.ndarray = field(default_factory=_empty)  # translucent shapes over the scene
     owners: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
     casts: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     hud: list[tuple[str, str]] = field(default_factory=list)
@@ -153,8 +154,13 @@ class Scene:
         self.arrows = np.concatenate([self.arrows, rows])
 
     def add_on_top(self, rows: np.ndarray) -> None:
-        """Capsule-mesh rows drawn over everything, never hidden (impact points, overlay)."""
+        """Capsule-mesh rows drawn over everything, never hidden (impact points, contacts)."""
         self.on_top = np.concatenate([self.on_top, rows])
+
+    def add_overlay(self, rows: np.ndarray) -> None:
+        """Capsule-mesh rows drawn blended over the scene, under the arrows and the markers
+        on top (the physics overlay's bodies, render.overlay)."""
+        self.overlay = np.concatenate([self.overlay, rows])
 
     def casters(self) -> np.ndarray:
         """The shadow-casting capsule-mesh instances and every box, as soft-shadow casters."""

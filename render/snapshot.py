@@ -19,6 +19,8 @@ from common import rotations as rot
 from common.errors import UserError
 from render import scene as S
 from render.character import CharacterModel
+from render.overlay import LEGEND, PhysicsOverlay
+from sim.contacts import Contacts
 from sim.display import DisplayedPose
 from sim.skeleton import Skeleton, forward_kinematics, load_skeleton
 
@@ -61,6 +63,8 @@ class Snapshot:
     recorded push, held after it ended): per character (force (N, 3), point (N, 3), impulse
     N·s (N,; NaN: size by the force), alpha (N,)), alpha 0 = none; None: the builder's
     :class:`ArrowMemory` holds the forces it sees.
+    ``contacts`` are what the physics overlay draws beside the body (sim.contacts: the
+    contacts and their normal forces, the centre of pressure, the stance foot), or None.
     ``status`` lines go to the HUD as they are (loop rate, devices).
     """
 
@@ -81,6 +85,7 @@ class Snapshot:
     proxy_radius: np.ndarray | float | None = None
     poke: tuple[np.ndarray, np.ndarray] | None = None
     arrows: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    contacts: Contacts | None = None
     status: list[str] = field(default_factory=list)
 
     @property
@@ -104,7 +109,8 @@ class Snapshot:
                         behavior=cut(self.behavior), force=cut(self.force),
                         point=cut(self.point),
                         arrows=None if self.arrows is None else tuple(
-                            a[rows] for a in self.arrows))
+                            a[rows] for a in self.arrows),
+                        contacts=None if self.contacts is None else self.contacts.take(rows))
 
     def acting(self) -> np.ndarray:
         """(N,) bool: characters with an external force on them now."""
@@ -255,10 +261,13 @@ class ArrowMemory:
 
 
 class SceneBuilder:
-    """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD."""
+    """Snapshot -> Scene: the characters (posed), force arrows, objects, proxy and HUD, and
+    the physics overlay while ``overlay.on`` (render.overlay; default: the shipped config's
+    body, off)."""
 
     def __init__(self, skeleton: Skeleton | None = None,
-                 pose_fn: PoseSource | None = None) -> None:
+                 pose_fn: PoseSource | None = None,
+                 overlay: PhysicsOverlay | None = None) -> None:
         if skeleton is None:
             skeleton = (pose_fn.skeleton if isinstance(pose_fn, KeyframePoser | SplitPoser)
                         else load_skeleton())
@@ -266,6 +275,17 @@ class SceneBuilder:
         self.model = CharacterModel(self.skeleton)
         self.pose_fn = pose_fn
         self.memory = ArrowMemory()
+        self._overlay = overlay
+
+    @property
+    def overlay(self) -> PhysicsOverlay:
+        if self._overlay is None:  # the shipped config read only when the overlay is asked
+            self._overlay = PhysicsOverlay.of_config()
+        return self._overlay
+
+    @property
+    def overlay_on(self) -> bool:
+        return self._overlay is not None and self._overlay.on
 
     def placement(self, snap: Snapshot) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         """(r, quat, joints) of the characters as drawn: the displayed pose's world joints
@@ -287,6 +307,11 @@ class SceneBuilder:
             rows, owners, casts = self.model.instances(*self.placement(snap),
                                                        snap.char_ids())
             scene.add_capsules(rows, owners, casts)
+        overlay = self.overlay_on
+        if overlay and snap.n:
+            upright = np.asarray(snap.state if snap.state is not None else
+                                 ["upright"] * snap.n) == "upright"
+            self._overlay.add(scene, snap.r, snap.quat, snap.contacts, upright)
         self._add_force_arrows(scene, snap)
         if snap.poke is not None:
             p, f = snap.poke
@@ -304,7 +329,7 @@ class SceneBuilder:
         if snap.proxy is not None:
             radius = PROXY_RADIUS if snap.proxy_radius is None else snap.proxy_radius
             scene.add_capsules(S.spheres(np.asarray(snap.proxy), radius, PROXY_COLOR))
-        scene.hud = hud if hud is not None else hud_blocks(snap)
+        scene.hud = hud if hud is not None else hud_blocks(snap, [LEGEND] if overlay else None)
         return scene
 
     def _add_force_arrows(self, scene: S.Scene, snap: Snapshot) -> None:

@@ -2,7 +2,8 @@
 
 The trajectory CSV (sim/trajectory.py, columns in SIM_API.md) is regrouped into (T, N, ...)
 arrays; a frame at any time interpolates between the two samples around it (positions
-linearly, orientations by normalised lerp) and shows the force of the sample at or before it,
+linearly, orientations by normalised lerp), shows the contacts of the nearest sample (the
+physics overlay, render.overlay) and the force of the sample at or before it,
 so an arrow is drawn while the file says a force acts, and held ``ARROW_HOLD_S`` after it,
 fading: a 0.1 s push lasts 3 frames of a 30 fps video, too short to see. The arrow's length
 is the push's impulse (the whole push's: the file knows it).
@@ -20,9 +21,12 @@ import numpy as np
 
 from common.errors import UserError
 from render.camera import Camera
+from render.overlay import PhysicsOverlay
 from render.snapshot import PoseSource, SceneBuilder, Snapshot
 from sim.clip import Clip
+from sim.contacts import Contacts
 from sim.state import CharacterState
+from sim.trajectory import CONTACT_COLUMNS
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi")
 ARROW_HOLD_S = 0.5  # s a push's arrow stays after the push, fading out
@@ -34,7 +38,8 @@ COMPARE_GAP = 1.8  # m between characters compared side by side
 @dataclass
 class Trajectory:
     """Samples of N characters at T times: ``r`` (T,N,3), ``quat`` (T,N,4), ``rdot`` and
-    ``theta`` (T,N,3), ``force`` and ``point`` (T,N,3), ``state``/``behavior`` (T,N) names."""
+    ``theta`` (T,N,3), ``force`` and ``point`` (T,N,3), ``state``/``behavior`` (T,N) names;
+    ``contacts`` (sim.contacts, each array (T,N,...)), None for files made before them."""
 
     t: np.ndarray
     ids: np.ndarray
@@ -48,6 +53,7 @@ class Trajectory:
     behavior: np.ndarray
     source: str = ""
     notes: tuple[str, ...] = ()  # HUD lines of every frame (what a comparison shows)
+    contacts: Contacts | None = None
 
     @property
     def duration(self) -> float:
@@ -127,16 +133,25 @@ class Trajectory:
         if not all(c in cols for c in ("qw", "qx", "qy", "qz")):
             raise UserError(f"{source}: the trajectory has no orientation columns qw,qx,qy,qz")
         quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+        have = [c for c in CONTACT_COLUMNS if c in cols]
+        if have and len(have) < len(CONTACT_COLUMNS):
+            missing = [c for c in CONTACT_COLUMNS if c not in cols]
+            raise UserError(f"{source}: the trajectory has some contact columns ({have[0]}) "
+                            f"but not all (missing {', '.join(missing[:4])}"
+                            f"{' ...' if len(missing) > 4 else ''})")
+        contacts = Contacts.from_flat(grid(CONTACT_COLUMNS)) if have else None
         return cls(times, ids, grid(["x", "y", "z"]), quat, grid(["vx", "vy", "vz"]),
                    grid(["theta_x", "theta_y", "theta_z"]), grid(["fx", "fy", "fz"]),
                    grid(["px", "py", "pz"]), names("state", "upright"),
-                   names("behavior", ""), source)
+                   names("behavior", ""), source, contacts=contacts)
 
     @classmethod
     def from_states(cls, states: Sequence[CharacterState], force: np.ndarray | None = None,
-                    point: np.ndarray | None = None, source: str = "") -> Trajectory:
+                    point: np.ndarray | None = None, source: str = "",
+                    contacts: Sequence[Contacts] | None = None) -> Trajectory:
         """From world snapshots taken in time order (``World.state()``), with the external
-        force (T, N, 3) on each character at each and its point, as the CSV would hold."""
+        force (T, N, 3) on each character at each and its point, and their contacts
+        (``World.contacts()`` at each), as the CSV would hold."""
         from sim.state import BEHAVIOR_NAMES, STATE_NAMES
 
         if not states:
@@ -150,12 +165,14 @@ class Trajectory:
                    zeros if point is None else np.asarray(point, float),
                    np.array([[STATE_NAMES[k] for k in s.state] for s in states], dtype=object),
                    np.array([[BEHAVIOR_NAMES[k] for k in s.behavior] for s in states],
-                            dtype=object), source)
+                            dtype=object), source,
+                   contacts=None if contacts is None else Contacts.from_flat(
+                       np.stack([c.flat() for c in contacts])))
 
     def snapshot(self, t: float) -> Snapshot:
         """The characters at time ``t`` (clamped to the file's span): positions and
-        orientations interpolated, the rest (velocities, angles, states, force) of the sample
-        at or before ``t``."""
+        orientations interpolated, the contacts of the nearest sample, the rest (velocities,
+        angles, states, force) of the sample at or before ``t``."""
         t = min(max(t, float(self.t[0])), float(self.t[-1]))
         i = int(np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 1))
         j = min(i + 1, len(self.t) - 1)
@@ -170,7 +187,8 @@ class Trajectory:
                         state=list(self.state[i]),
                         behavior=list(self.behavior[i]), force=self.force[i],
                         point=self.point[i], arrows=self.arrows_at(t, i),
-                        status=list(self.notes))
+                        contacts=None if self.contacts is None else
+                        self.contacts.take(j if a > 0.5 else i), status=list(self.notes))
 
     def frame_times(self, fps: float, speed: float = 1.0) -> np.ndarray:
         """Frame times at ``fps`` of output video (``speed`` < 1: slow motion); the first
@@ -193,10 +211,15 @@ def side_by_side(traj: Trajectory, copies: int, camera: Camera, gap: float = COM
         return np.concatenate([a + k * right if moved else a for k in shifts], axis=1)
 
     n = len(traj.ids)
+    c = traj.contacts
+    contacts = None if c is None else Contacts(
+        np.concatenate([c.point + k * right for k in shifts], axis=1), stack(c.force),
+        np.concatenate([c.cop + k * right[::2] for k in shifts], axis=1), stack(c.normal),
+        np.concatenate([c.foot + k * right[::2] for k in shifts], axis=1))
     return Trajectory(traj.t, np.arange(copies * n), stack(traj.r, True), stack(traj.quat),
                       stack(traj.rdot), stack(traj.theta), stack(traj.force),
                       stack(traj.point, True), stack(traj.state), stack(traj.behavior),
-                      traj.source, tuple(notes))
+                      traj.source, tuple(notes), contacts)
 
 
 def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarray:
@@ -233,14 +256,15 @@ def aim_camera(camera: Camera, traj: Trajectory, times: np.ndarray) -> np.ndarra
 
 def iter_frames(traj: Trajectory, size: tuple[int, int], fps: float, camera: Camera,
                 speed: float = 1.0, pose_fn: PoseSource | None = None, samples: int = 4,
-                times: np.ndarray | None = None) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
+                times: np.ndarray | None = None, overlay: PhysicsOverlay | None = None
+                ) -> Iterator[tuple[float, Snapshot, np.ndarray]]:
     """Yield (time, snapshot, RGB image) for each frame, in time order, posed by
-    :func:`posed`."""
+    :func:`posed`, with the physics ``overlay`` where it is on."""
     from render.offscreen import Offscreen
 
     times = traj.frame_times(fps, speed) if times is None else np.asarray(times, float)
     targets = aim_camera(camera, traj, times)
-    builder = SceneBuilder(pose_fn=pose_fn)
+    builder = SceneBuilder(pose_fn=pose_fn, overlay=overlay)
     with Offscreen(size, samples=samples) as off:
         for snap, target in zip(posed(traj, times, pose_fn), targets, strict=True):
             camera.target = target
@@ -269,8 +293,8 @@ def posed(traj: Trajectory, times: np.ndarray, pose_fn: PoseSource | None
 def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] = (1280, 720),
                       fps: float = 60.0, camera: Camera | None = None, speed: float = 1.0,
                       pose_fn: PoseSource | None = None,
-                      samples: int = 4, progress: Callable[[int, int], None] | None = None
-                      ) -> int:
+                      samples: int = 4, progress: Callable[[int, int], None] | None = None,
+                      overlay: PhysicsOverlay | None = None) -> int:
     """Write the trajectory as a video (``out`` ending .mp4/.mkv/.mov/.avi) or as numbered
     PNGs in the folder ``out``. Returns the number of frames written."""
     from render.offscreen import VideoWriter, save_png
@@ -294,7 +318,7 @@ def render_trajectory(traj: Trajectory, out: str | Path, size: tuple[int, int] =
     n = 0
     try:
         for _t, _snap, image in iter_frames(traj, size, fps, camera, speed, pose_fn,
-                                            samples=samples, times=times):
+                                            samples=samples, times=times, overlay=overlay):
             if is_video:
                 writer.write(image)
             else:
@@ -340,7 +364,8 @@ def key_times(traj: Trajectory, count: int = 6) -> np.ndarray:
 def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = None,
                   tile: tuple[int, int] = (480, 360), cols: int = 3,
                   camera: Camera | None = None,
-                  pose_fn: PoseSource | None = None) -> Path:
+                  pose_fn: PoseSource | None = None,
+                  overlay: PhysicsOverlay | None = None) -> Path:
     """One PNG with a grid of stills at ``times`` (default :func:`key_times`), each with its
     HUD (time, states, force)."""
     from PIL import Image
@@ -348,7 +373,8 @@ def contact_sheet(traj: Trajectory, out: str | Path, times: np.ndarray | None = 
     times = key_times(traj) if times is None else np.asarray(times, float)
     rows = math.ceil(len(times) / cols)
     sheet = Image.new("RGB", (cols * tile[0], rows * tile[1]), (20, 22, 26))
-    frames = iter_frames(traj, tile, 30.0, camera or Camera(), pose_fn=pose_fn, times=times)
+    frames = iter_frames(traj, tile, 30.0, camera or Camera(), pose_fn=pose_fn, times=times,
+                         overlay=overlay)
     for k, (_t, _snap, image) in enumerate(frames):
         sheet.paste(Image.fromarray(image), ((k % cols) * tile[0], (k // cols) * tile[1]))
     out = Path(out)
@@ -373,7 +399,7 @@ def reaction_times(traj: Trajectory, count: int = 8) -> np.ndarray:
 def reaction_sheet(traj: Trajectory, out: str | Path, labels: Sequence[str],
                    times: np.ndarray | None = None, tile: tuple[int, int] = (200, 280),
                    pose_fn: Callable[[Snapshot], np.ndarray | None] | None = None,
-                   azimuth_deg: float = 55.0) -> Path:
+                   azimuth_deg: float = 55.0, overlay: PhysicsOverlay | None = None) -> Path:
     """One PNG, one row per character labelled ``labels[i]``, a panel per time (default
     :func:`reaction_times`), each cropped to that character (a camera on it, the others left
     out) with the time and its controller state under it."""
@@ -387,7 +413,7 @@ def reaction_sheet(traj: Trajectory, out: str | Path, labels: Sequence[str],
     sheet = Image.new("RGB", (len(times) * tile[0], n * (tile[1] + label_h + caption_h)),
                       (20, 22, 26))
     draw = ImageDraw.Draw(sheet)
-    builder = SceneBuilder(pose_fn=pose_fn)
+    builder = SceneBuilder(pose_fn=pose_fn, overlay=overlay)
     cam = Camera(azimuth=math.radians(azimuth_deg), elevation=math.radians(12.0),
                  distance=3.2, follow=False, auto_distance=False)
     with Offscreen(tile, samples=4) as off:

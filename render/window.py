@@ -7,10 +7,11 @@ decides what they mean.
 Mouse: drag a character to push it (a spring from the picked body point to the cursor, sent
 as ``mouse://`` samples through a :class:`render.mouse.Poker`), drag elsewhere (or with the
 right button) to orbit, middle-drag to pan, scroll to zoom.
-Keys: Space pause, R reset, S slow motion, H HUD, F follow, C camera home, I the paper's
-impacts, G the ghost of the previous keyframe set, P replay the last push, Esc/Q quit; a
-caller may give its own key map (``keys``: key -> event name), help line and extra HUD blocks
-(``overlay``), as the participant study does.
+Keys: Space pause, R reset, S slow motion, H HUD, F follow, C camera home, O the physics
+overlay (render.overlay: the body MuJoCo simulates, its contacts, the centre of pressure), I
+the paper's impacts, G the ghost of the previous keyframe set, P replay the last push, Esc/Q
+quit; a caller may give its own key map (``keys``: key -> event name), help line and extra HUD
+blocks (``overlay``), as the participant study does.
 """
 
 from __future__ import annotations
@@ -28,20 +29,21 @@ from common.errors import UserError
 from render.camera import Camera
 from render.mouse import Poker
 from render.offscreen import RenderTarget, release_egl_current
+from render.overlay import LEGEND
 from render.renderer import Renderer
 from render.scene import Scene
 from render.snapshot import SceneBuilder, Snapshot, hud_blocks
 
 HELP = ("drag body: push   drag: orbit   middle: pan   scroll: zoom\n"
         "space: pause   r: reset   s: slow motion   i: impacts   p: replay push   g: ghost\n"
-        "h: HUD   f: follow   c: camera   esc: quit")
+        "h: HUD   f: follow   c: camera   o: physics overlay   esc: quit")
 ORBIT_RAD_PER_PX = 0.006
 SLOW_FACTOR = 0.25
 
 _KEYS = {
     glfw.KEY_SPACE: "pause", glfw.KEY_R: "reset", glfw.KEY_S: "slow", glfw.KEY_I: "impacts",
     glfw.KEY_ESCAPE: "quit", glfw.KEY_Q: "quit", glfw.KEY_H: "hud", glfw.KEY_F: "follow",
-    glfw.KEY_C: "camera", glfw.KEY_G: "ghost", glfw.KEY_P: "replay",
+    glfw.KEY_C: "camera", glfw.KEY_G: "ghost", glfw.KEY_P: "replay", glfw.KEY_O: "overlay",
 }
 
 
@@ -178,6 +180,8 @@ class Window:
             flags.append("PAUSED")
         if self.slow:
             flags.append(f"slow motion x{SLOW_FACTOR:g}")
+        if self.builder.overlay_on:
+            flags.append(LEGEND)
         hud = (hud_blocks(snap, flags) + [("bottom-left", self.help_text)] + self.overlay
                if self.show_hud else [])
         self._scene = self.builder.build(snap, hud)
@@ -278,6 +282,9 @@ class Window:
             self.slow = not self.slow
         elif what == "hud":
             self.show_hud = not self.show_hud
+            return
+        elif what == "overlay":
+            self.builder.overlay.on = not self.builder.overlay_on
             return
         elif what == "follow":
             self.camera.follow = not self.camera.follow

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from common.errors import ConfigError
+from sim.body import BodyShape
 from sim.config import SimConfig
 
 _mujoco_log = logging.getLogger("mujoco")
@@ -88,8 +89,8 @@ def build_mjcf(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] =
     contacts = cfg.world.character_contacts
     char_type = _CHAR_BIT | _FLOOR_BIT if contacts else _CHAR_BIT
     char_aff = _CHAR_BIT | _FLOOR_BIT if contacts else _FLOOR_BIT
-    trunk_y = ch.trunk_center - ch.com_height
-    foot_y = ch.foot_radius - ch.com_height
+    shape = BodyShape.of_character(ch)
+    feet_x, feet_y, _ = shape.feet_center
     root = ET.Element("mujoco", model="interact")
     ET.SubElement(root, "option", timestep=repr(cfg.world.dt),
                   gravity=_num(0, -cfg.world.gravity, 0), integrator="implicitfast",
@@ -107,12 +108,12 @@ def build_mjcf(cfg: SimConfig, n_characters: int, proxies: Sequence[ProxyBody] =
         ET.SubElement(body, "inertial", pos="0 0 0", mass=repr(ch.mass),
                       diaginertia=_num(*ch.inertia))
         ET.SubElement(body, "geom", name=f"char{i}_trunk", type="ellipsoid",
-                      pos=_num(0, trunk_y, 0),
-                      size=_num(ch.trunk_half_width, ch.trunk_half_height, ch.trunk_half_depth),
+                      pos=_num(*shape.trunk_center), size=_num(*shape.trunk_half),
                       **geom_common)
+        half = shape.feet_half_length
         ET.SubElement(body, "geom", name=f"char{i}_feet", type="capsule",
-                      size=repr(ch.foot_radius),
-                      fromto=_num(-ch.foot_half_width, foot_y, 0, ch.foot_half_width, foot_y, 0),
+                      size=repr(shape.feet_radius),
+                      fromto=_num(feet_x - half, feet_y, 0, feet_x + half, feet_y, 0),
                       **geom_common)
     for obj in cfg.objects:
         body = ET.SubElement(world, "body", name=f"obj_{obj.name}", pos=_num(*obj.position))

@@ -1,5 +1,11 @@
 """The trajectory CSV: what ``interact simulate`` and ``interact replay`` write, and what
-``interact pose`` and ``interact render`` read. One row per character per output sample."""
+``interact pose`` and ``interact render`` read. One row per character per output sample.
+
+After the state and the external force, :data:`CONTACT_COLUMNS` hold what the renderer's
+physics overlay draws (:mod:`sim.contacts`): the floor's centre of pressure ``cop_x, cop_z``
+and normal force ``floor_fn``, the stance foot ``foot_x, foot_z``, and the character's
+contacts ``c<k>_x, _y, _z`` with the normal force on it there ``c<k>_fx, _fy, _fz`` (zero:
+no contact). Files written before them still read: the overlay then draws the body only."""
 
 from __future__ import annotations
 
@@ -11,14 +17,19 @@ import numpy as np
 
 from common.errors import UserError
 from common.numbers import parse_floats
+from sim.contacts import CONTACT_SLOTS, Contacts
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 
+CONTACT_COLUMNS = ["cop_x", "cop_z", "floor_fn", "foot_x", "foot_z"] + [
+    f"c{k}_{a}" for k in range(CONTACT_SLOTS) for a in ("x", "y", "z", "fx", "fy", "fz")]
+"""The columns of :meth:`sim.contacts.Contacts.flat`, in its order."""
 COLUMNS = (
     "t,id,x,y,z,vx,vy,vz,theta_x,theta_y,theta_z,dtheta_x,dtheta_y,dtheta_z,state,behavior,"
     "qw,qx,qy,qz,fx,fy,fz,px,py,pz"
-).split(",")
+).split(",") + CONTACT_COLUMNS
 POSITION_LIMIT = 1e6  # m: a position beyond this from the origin is a broken file, not a world
-_POSITIONS = ("x", "y", "z", "px", "py", "pz")
+_POSITIONS = ("x", "y", "z", "px", "py", "pz", "cop_x", "cop_z", "foot_x", "foot_z",
+              *(f"c{k}_{a}" for k in range(CONTACT_SLOTS) for a in "xyz"))
 
 
 class TrajectoryWriter:
@@ -28,10 +39,12 @@ class TrajectoryWriter:
         self.out = out
         out.write(",".join(COLUMNS) + "\n")
 
-    def write(self, s: CharacterState, force: np.ndarray, point: np.ndarray) -> None:
-        """One row per character: its state, and the external force applied to it."""
+    def write(self, s: CharacterState, force: np.ndarray, point: np.ndarray,
+              contacts: Contacts) -> None:
+        """One row per character: its state, the external force applied to it, and its
+        contacts (``World.contacts()``)."""
         head = np.column_stack([s.r, s.rdot, s.theta, s.theta_dot])
-        tail = np.column_stack([s.quat, force, point])
+        tail = np.column_stack([s.quat, force, point, contacts.flat()])
         states = np.asarray(STATE_NAMES)[s.state]
         behaviors = np.asarray(BEHAVIOR_NAMES)[s.behavior]
         t = f"{s.time:.4f}"

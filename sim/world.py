@@ -21,6 +21,7 @@ from common.errors import UserError
 from sim import model as _model
 from sim.ai import CharacterAI
 from sim.config import TABLES, SimConfig
+from sim.contacts import Contacts, read_contacts
 from sim.controller import Controller, Kinematics, Support
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import ProxyBody, build_model
@@ -350,6 +351,12 @@ class World:
             quat=kin.quat, rot=kin.rot, omega=kin.omega, state=ctrl_state,
             behavior=self.ai.behavior.copy(),
         )
+
+    def contacts(self) -> Contacts:
+        """The characters' contacts and centres of pressure after the last step
+        (:mod:`sim.contacts`): for a viewer, read when it is drawn or recorded."""
+        return read_contacts(self.model, self.data, self.layout, self.controller,
+                             self._support, self._geom_owner)
 
     def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 3) and orientations (K, 4) of the extra objects."""

@@ -6,7 +6,6 @@ always has the whole scene."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -14,6 +13,7 @@ import numpy as np
 from interact.channels import transforms
 from interact.channels import wellknown as fg
 from interact.channels.base import NUMBER, Channel, record
+from sim.body import BodyShape
 
 SPHERE = record({"pose": fg.POSE, "size": fg.VECTOR3, "color": fg.COLOR})
 CUBE = SPHERE
@@ -43,24 +43,6 @@ ARROW_MIN = 0.3  # m
 # Foxglove's cylinder runs along its z axis; the feet capsule along the body's x
 Z_TO_X = {"x": 0.0, "y": float(np.sqrt(0.5)), "z": 0.0, "w": float(np.sqrt(0.5))}
 IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
-
-
-@dataclass(frozen=True)
-class BodyShape:
-    """One character's collision geometry in S_r (the MuJoCo geoms, see sim/model.py)."""
-
-    trunk_center: tuple[float, float, float]
-    trunk_half: tuple[float, float, float]  # the ellipsoid's semi-axes
-    feet_center: tuple[float, float, float]
-    feet_radius: float
-    feet_half_length: float  # of the capsule's segment, along x
-
-    @classmethod
-    def of_world(cls, world: Any) -> BodyShape:
-        m = world.model
-        trunk, feet = m.geom("char0_trunk"), m.geom("char0_feet")
-        return cls(tuple(trunk.pos.tolist()), tuple(trunk.size.tolist()),
-                   tuple(feet.pos.tolist()), float(feet.size[0]), float(feet.size[1]))
 
 
 def _entity(entity_id: str, frame: str, ts: dict[str, int], locked: bool = False,

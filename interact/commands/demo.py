@@ -16,6 +16,7 @@ from pathlib import Path
 
 from interact.commands import check_number
 from interact.commands.keyframes import add_keyframes_option
+from interact.commands.run import add_overlay_option
 
 # The characters stand on the config's 3 x 2 grid (row 0 at z = 0, row 1 behind it at +z);
 # pushes that send a character back (-z) go to row 0, the rest to row 1, so no two collide.
@@ -32,7 +33,8 @@ DEMO_IMPACTS = (
 HEADLESS_DURATION = 12.0  # s simulated
 HINT = ["interact demo: drag the character to push it",
         "I: the paper's impacts (Figure 9, one every 3 s), I again to stop",
-        "P: replay the last push (edit the keyframes, save, P again); G: the old set's ghost"]
+        "P: replay the last push (edit the keyframes, save, P again); G: the old set's ghost",
+        "O: the physics overlay (the body MuJoCo simulates, contacts, centre of pressure)"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -54,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-video", action="store_true",
                    help="headless: only simulate and summarise")
     add_keyframes_option(p)
+    add_overlay_option(p)
     p.set_defaults(func=run)
 
 
@@ -85,7 +88,7 @@ def _windowed(args: argparse.Namespace) -> int:
     opts = SessionOptions(sim=cfg, n_characters=1, clock="wall", duration=args.duration,
                           source="demo", argv=sys.argv[1:])
     return finish(run_windowed(opts, title="interact demo", hint=HINT,
-                                       keyframes=args.keyframes), quiet=False)
+                               keyframes=args.keyframes, overlay=args.overlay), quiet=False)
 
 
 def _headless(args: argparse.Namespace) -> int:
@@ -101,12 +104,13 @@ def _headless(args: argparse.Namespace) -> int:
     world_args = argparse.Namespace(config=args.config, dt=None, characters=len(specs),
                                     duration=args.duration, impact=specs)
     cfg, world = build_world(world_args)
-    states, forces, points = [], [], []
+    states, forces, points, contacts = [], [], [], []
 
     def keep(w, s):
         states.append(s)
         forces.append(w.applied_force.copy())
         points.append(w.applied_point.copy())
+        contacts.append(w.contacts())
 
     summary = scenario.run(world, args.duration, sample_every=10, on_sample=keep)
     print(f"interact demo: {len(specs)} characters of {cfg.source}, {args.duration:g} s "
@@ -116,11 +120,11 @@ def _headless(args: argparse.Namespace) -> int:
         print(f"  {label} ({spec})")
         print(f"    {line}; went through: {' -> '.join(seen)}")
     if not args.no_video:
-        _render(args, states, forces, points, poser)
+        _render(args, cfg, states, forces, points, contacts, poser)
     return 0
 
 
-def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
+def _render(args: argparse.Namespace, cfg, states, forces, points, contacts, poser) -> None:
     import math
 
     import numpy as np
@@ -129,6 +133,7 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
     from common.progress import Progress
     from render.camera import Camera
     from render.offscreen import parse_size
+    from render.overlay import PhysicsOverlay
     from render.trajectory import Trajectory, reaction_sheet, render_trajectory
 
     out = Path(args.out)
@@ -136,7 +141,9 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"--out {out}: cannot create: {exc.strerror}") from None
-    traj = Trajectory.from_states(states, np.stack(forces), np.stack(points), source="demo")
+    traj = Trajectory.from_states(states, np.stack(forces), np.stack(points), source="demo",
+                                  contacts=contacts)
+    overlay = PhysicsOverlay.of_config(cfg, on=True) if args.overlay else None
     video = out / "demo.mp4"
     # From the front-left and a little above: the pushes run mostly along z.
     camera = Camera(azimuth=math.radians(55.0), elevation=math.radians(18.0))
@@ -147,8 +154,9 @@ def _render(args: argparse.Namespace, states, forces, points, poser) -> None:
         bar.set(done)
 
     frames = render_trajectory(traj, video, size=parse_size(args.size), fps=args.fps,
-                               camera=camera, pose_fn=poser, progress=progress)
+                               camera=camera, pose_fn=poser, progress=progress,
+                               overlay=overlay)
     bar.close()
     labels = [f"#{i} {label}: {spec}" for i, (label, spec) in enumerate(DEMO_IMPACTS)]
-    sheet = reaction_sheet(traj, out / "demo.png", labels, pose_fn=poser)
+    sheet = reaction_sheet(traj, out / "demo.png", labels, pose_fn=poser, overlay=overlay)
     print(f"wrote {video} ({frames} frames) and {sheet}")

@@ -47,14 +47,22 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "this)")
     p.add_argument("--rest-pose", action="store_true",
                    help="draw the rigid body in the skeleton's rest pose, without keyframes")
+    p.add_argument("--overlay", action="store_true",
+                   help="draw the physics over the pose: the body MuJoCo simulates, its "
+                        "contacts with their normal forces, the centre of pressure in the "
+                        "feet's region (files made before contacts were kept: the body only)")
+    p.add_argument("--config", metavar="FILE.toml",
+                   help="with --overlay: the simulation config whose body to draw (default: "
+                        "a recording's own; for a CSV configs/paper.toml)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or lines")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from interact.trajectories import load_trajectory
+    from interact.trajectories import load_trajectory, trajectory_config
     from render.camera import parse_camera
     from render.offscreen import parse_size
+    from render.overlay import PhysicsOverlay
     from render.snapshot import KeyframePoser, SplitPoser
     from render.trajectory import contact_sheet, render_trajectory, side_by_side
     from sim.keyframes import resolve_set
@@ -70,6 +78,10 @@ def run(args: argparse.Namespace) -> int:
     traj = load_trajectory(args.file, args.allow_damaged)
     if args.compare and args.rest_pose:
         raise UserError("--compare poses both sets; it does not go with --rest-pose")
+    if args.config and not args.overlay:
+        raise UserError("--config says whose body --overlay draws: add --overlay")
+    overlay = PhysicsOverlay.of_config(trajectory_config(args.file, args.config), on=True) \
+        if args.overlay else None
     out = Path(args.out) if args.out else Path(args.file).with_suffix(".mp4")
     check_not_input(out, {"FILE": args.file}, "--out")
     check_not_input(args.sheet, {"FILE": args.file}, "--sheet")
@@ -99,7 +111,8 @@ def run(args: argparse.Namespace) -> int:
         return KeyframePoser(args.keyframes)
 
     n = render_trajectory(traj, out, size=size, fps=args.fps, camera=camera, speed=args.speed,
-                          pose_fn=poser(), samples=args.samples, progress=progress)
+                          pose_fn=poser(), samples=args.samples, progress=progress,
+                          overlay=overlay)
     bar.close()
     elapsed = time.perf_counter() - start
     shown = f"{len(traj.ids) // 2} character(s), two sets" if args.compare else \
@@ -108,6 +121,6 @@ def run(args: argparse.Namespace) -> int:
           f"{shown}) to {out} in {elapsed:.1f} s")
     if args.sheet:
         sheet = contact_sheet(traj, args.sheet, camera=parse_camera(args.camera),
-                              pose_fn=poser())
+                              pose_fn=poser(), overlay=overlay)
         print(f"wrote contact sheet {sheet}")
     return 0

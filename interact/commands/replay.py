@@ -136,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
         commands_at=plan.commands_at, trajectory_out=args.out, source=plan.source,
         foxglove=foxglove_address(args), argv=sys.argv[1:])
     if not args.headless and display_available() and not args.as_fast_as_possible:
-        return finish(run_windowed(opts, live=False, keyframes=args.keyframes), args.quiet)
+        return finish(run_windowed(opts, live=False, keyframes=args.keyframes,
+                                   overlay=args.overlay), args.quiet)
     check = StateCheck(plan.recording) if plan.recording is not None else None
     feedback = FeedbackCheck(plan.recording) if plan.recording is not None else None
     bar, on_status = None, status_printer(args.quiet)

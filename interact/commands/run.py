@@ -22,8 +22,8 @@ Handles and pose inputs (falcon://, diy-handle://, spacemouse://, mock://handle)
 proxy body through a spring-damper (configs/coupling.toml; a [coupling] table in the config,
 or [device.coupling] in a [[device]] table, overrides its keys) and feel its contacts back.
 With a display and without --headless the renderer's window opens (drag a character to push
-it; space pauses, R resets, S slows down, Esc stops). Ctrl-C (SIGINT) or SIGTERM ends the
-session and closes the recording cleanly."""
+it; space pauses, R resets, S slows down, O shows the physics overlay, Esc stops). Ctrl-C
+(SIGINT) or SIGTERM ends the session and closes the recording cleanly."""
 
 
 def add_session_arguments(p: argparse.ArgumentParser) -> None:
@@ -37,6 +37,15 @@ def add_session_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", metavar="HOST:PORT",
                    help="serve the session to Foxglove over its WebSocket protocol (~60 Hz; "
                         "default 127.0.0.1:8765; needs interact[foxglove])")
+    add_overlay_option(p)
+
+
+def add_overlay_option(p: argparse.ArgumentParser) -> None:
+    """``--overlay``, as ``run``, ``replay`` and ``demo`` take it."""
+    p.add_argument("--overlay", action="store_true",
+                   help="show the physics overlay from the start: the body MuJoCo simulates, "
+                        "its contacts with their normal forces, the centre of pressure in the "
+                        "feet's region (the window's O key toggles it)")
 
 
 def foxglove_address(args: argparse.Namespace) -> str | None:
@@ -161,9 +170,10 @@ def run(args: argparse.Namespace) -> int:
         source="live" if not args.sim_clock else "simulated clock", argv=sys.argv[1:],
         rate_choice=rate_choice)
     if args.video:
-        return finish(run_video(opts, args.video, args.keyframes), args.quiet)
+        return finish(run_video(opts, args.video, args.keyframes, args.overlay), args.quiet)
     if not args.headless and display_available() and not args.sim_clock:
-        return finish(run_windowed(opts, keyframes=args.keyframes), args.quiet)
+        return finish(run_windowed(opts, keyframes=args.keyframes, overlay=args.overlay),
+                      args.quiet)
     return finish(run_session(opts, on_status=status_printer(args.quiet, 1.0 / cfg.world.dt),
                               on_advice=None if args.quiet else _say), args.quiet)
 

@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
             writer = TrajectoryWriter(out)
             summary = scenario.run(
                 world, args.duration, every,
-                lambda w, s: writer.write(s, w.applied_force, w.applied_point),
+                lambda w, s: writer.write(s, w.applied_force, w.applied_point, w.contacts()),
             )
     else:
         summary = scenario.run(world, args.duration, every)

@@ -19,6 +19,7 @@ from interact.replay import plan_from_mcap
 from interact.session import run_session
 from interact.session_config import SessionOptions
 from interact.trajectories import trajectory_from_recording
+from sim.contacts import CONTACT_SLOTS, Contacts
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
 from tests.interact.channel_checks import validate_recording
 
@@ -50,7 +51,11 @@ def test_the_old_recording_validates_and_encodes_to_the_same_bytes():
             if ours.rows is not None and channel.topic != "/forces/applied":  # no impulse
                 rows = _rows_of(ours, decoded)
                 data = ours.rows.pack(*rows)
-                assert ours.messages(ours.encoding, data, ours.schema_data()) == [decoded]
+                again = ours.messages(ours.encoding, data, ours.schema_data())
+                if ours is state.CHANNEL:  # rows now carry the contacts too (zero here)
+                    for c in again[0]["characters"]:
+                        assert not any(np.any(c.pop(k)) for k in state.CONTACT_FIELDS)
+                assert again == [decoded]
 
 
 def _rows_of(ours, m):
@@ -67,7 +72,10 @@ def _rows_of(ours, m):
             rot=np.zeros((len(c), 3, 3)), omega=np.zeros((len(c), 3)),
             state=np.array([STATE_NAMES.index(x["state"]) for x in c]),
             behavior=np.array([BEHAVIOR_NAMES.index(x["behavior"]) for x in c]))
-        return [state.rows(st, m["tick"], m["t"])], []
+        n = len(c)
+        none = Contacts(np.zeros((n, CONTACT_SLOTS, 3)), np.zeros((n, CONTACT_SLOTS, 3)),
+                        np.zeros((n, 2)), np.zeros(n), np.zeros((n, 2)))
+        return [state.rows(st, m["tick"], m["t"], none)], []
     return [feedback.row(m["tick"], m["t"], m["device"], m["force"], m["proxy"],
                          m["coupled"])], []
 

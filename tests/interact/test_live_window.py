@@ -110,3 +110,29 @@ def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_pa
         return {m["tick"]: m["characters"] for m in recording.topic("/characters/state")}
 
     assert states(got) == states(read_recording(again)) and len(states(got)) > 0
+
+
+def test_the_overlay_shows_the_live_sessions_contacts_and_the_o_key_hides_it(cfg, display):
+    """The contacts reach the window through the shared-memory snapshot: standing, the
+    floor carries the character's weight at its feet and the centre of pressure is drawn;
+    O turns the overlay off (the window's own key: no command to the session)."""
+    proc = SessionProcess(SessionOptions(sim=cfg, clock="wall")).start()
+    try:
+        with LiveView(proc, size=(320, 240), visible=False, overlay=True) as view:
+            _frames_until(view, lambda s: s.floor_fn[0] > 0)
+            _frames_until(view, lambda s: True)  # drawn from a snapshot with the contacts
+            seen = view.drawn.contacts
+            shown = view.win._scene
+            view.win._on_key(view.win.handle, glfw.KEY_O, 0, glfw.PRESS, 0)
+            view.frame()
+            hidden = view.win._scene
+    finally:
+        result = proc.stop()
+        proc.close()
+    assert result is not None and result.error is None
+    weight = cfg.character.mass * cfg.world.gravity
+    assert seen.normal[0] == pytest.approx(weight, rel=0.1)
+    assert (np.linalg.norm(seen.force[0], axis=1) > 0).sum() == 2  # the feet capsule's ends
+    assert np.allclose(seen.point[0, :2, 1], 0.0, atol=5e-3)
+    assert len(shown.overlay) == 2 and len(shown.on_top) > 2  # body; contacts, CoP, region
+    assert len(hidden.overlay) == 0 and len(hidden.on_top) == 0

@@ -200,7 +200,7 @@ def test_trajectory_from_world_states_matches_the_csv(tmp_path):
     cfg = load_sim_config()
     world = World(cfg, 2)
     world.schedule_impact(parse_impact("at=0.05,force=strong,h=1.0,pos=0,dir=0,id=1", cfg, 2))
-    states, forces, points = [], [], []
+    states, forces, points, contacts = [], [], [], []
     text = io.StringIO()
     writer = TrajectoryWriter(text)
 
@@ -208,10 +208,12 @@ def test_trajectory_from_world_states_matches_the_csv(tmp_path):
         states.append(s)
         forces.append(w.applied_force.copy())
         points.append(w.applied_point.copy())
-        writer.write(s, w.applied_force, w.applied_point)
+        contacts.append(w.contacts())
+        writer.write(s, w.applied_force, w.applied_point, contacts[-1])
 
     scenario.run(world, 0.3, 10, keep)
-    mem = Trajectory.from_states(states, np.stack(forces), np.stack(points))
+    mem = Trajectory.from_states(states, np.stack(forces), np.stack(points),
+                                 contacts=contacts)
     csv = tmp_path / "t.csv"
     csv.write_text(text.getvalue())
     disk = Trajectory.from_columns(read_trajectory(csv), str(csv))
@@ -219,6 +221,10 @@ def test_trajectory_from_world_states_matches_the_csv(tmp_path):
     for name in ("r", "quat", "rdot", "theta", "force", "point"):
         assert np.allclose(getattr(mem, name), getattr(disk, name), rtol=1e-5, atol=1e-5), name
     assert np.linalg.norm(mem.force[:, 1], axis=1).max() > 0 and not mem.force[:, 0].any()
+    for name in ("point", "force", "cop", "normal", "foot"):  # the physics overlay's
+        a, b = getattr(mem.contacts, name), getattr(disk.contacts, name)
+        assert a.shape == b.shape and np.allclose(a, b, rtol=1e-5, atol=1e-4), name
+    assert mem.contacts.normal.max() > 300  # it stands on the floor
 
 
 def test_a_push_from_behind_shows_in_a_colour_no_character_wears(off):
