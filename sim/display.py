@@ -46,7 +46,7 @@ from sim.correspondence import Animator, PhaseMap, behavior_indices
 from sim.interpolation import PoseSpace
 from sim.keyframes import KeyframeSet, load_keyframe_set
 from sim.skeleton import Skeleton, point_positions, transforms, world_pose
-from sim.state import STATE_NAMES, UPRIGHT, CharacterState, heading_frame, tilt_angle
+from sim.state import STANDING_UP, STATE_NAMES, UPRIGHT, CharacterState, heading_frame, tilt_angle
 
 DEFAULT_CONFIG = "display.toml"
 UP = np.array([0.0, 1.0, 0.0])
@@ -54,6 +54,12 @@ CALIBRATION_SAMPLES = 720  # phases per cycle sampled to calibrate the stride
 FLINCH_SUBSTEP = 0.004  # s: the spring is integrated in steps no longer than this
 FORCE_EPS = 1e-6  # N
 MIN_DT = 1e-6  # s: updates closer than this are the same moment
+CLAMP_PASSES = 2  # lifting a limb by its end turns it a little: a second pass takes the rest
+FEET_DOWN_MIN = 0.002  # m: a foot hovering less than this is on the floor
+DROP_RATE = 0.5  # m/s the hips may sink or rise for the legs' reach
+WARP_REACH = 0.9  # a leg swung wider for a long stride reaches at most this far forward
+SUPPORT_TIME = 0.2  # s for a limb to take the body's weight, or to give it up
+ROOT_RATE = 0.5  # m/s the root may move off the rigid body vertically
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -65,7 +71,7 @@ class StrideConfig:
     enabled: bool = setting(True, doc="cycles advance with the distance covered")
     walk_speed: float = setting(0.15, min=0.0, unit="m/s",
                                 doc="faster along a cycle's axis, only its stance foot plants")
-    max_cadence: float = setting(2.2, min=0.0, min_exclusive=True, unit="cycles/s",
+    max_cadence: float = setting(2.5, min=0.0, min_exclusive=True, unit="cycles/s",
                                  doc="faster than this, the strides lengthen instead")
 
 
@@ -123,7 +129,7 @@ class FeetConfig:
                                doc="a lock may hold a foot this far from the keyframes'")
     max_twist: float = setting(math.radians(35.0), min=0.0, max=180.0, degrees=True,
                                doc="a lock may hold a foot turned this far from the keyframes'")
-    plant_time: float = setting(0.12, min=0.0, min_exclusive=True, unit="s",
+    plant_time: float = setting(0.06, min=0.0, min_exclusive=True, unit="s",
                                 doc="to blend into a lock")
     release_time: float = setting(0.2, min=0.0, min_exclusive=True, unit="s",
                                   doc="to blend out when the keyframes lift the limb")
@@ -141,7 +147,7 @@ class FlinchConfig:
     enabled: bool = setting(True, doc="an additive hit reaction")
     frequency: float = setting(1.6, min=0.0, min_exclusive=True, unit="Hz", doc="undamped")
     damping: float = setting(0.6, min=0.0, max=0.99, doc="ratio")
-    gain: float = setting(math.radians(6.0), min=0.0, degrees=True,
+    gain: float = setting(math.radians(7.5), min=0.0, degrees=True,
                           doc="peak bend per N m s of the push's angular impulse")
     min_lever: float = setting(0.3, min=0.0, unit="m",
                                doc="pushes near the pelvis bend as if this far from it")
@@ -411,7 +417,15 @@ class Display:
         self.members = members
         limb_points = set().union(*members) if members else set()
         self.trunk = np.array([p for p in range(len(skel.point_names)) if p not in limb_points])
+        # what the body may not be lowered through: the trunk and every knee and elbow (IK
+        # can lift a hand or a foot off the floor, not a knee)
+        self.hard = np.union1d(self.trunk, [lb.mid for lb in limbs]).astype(int)
         self.contacts = [np.array(lb.contacts) for lb in limbs]
+        # each contact's place in its end joint's frame (rest frames are aligned with S_r)
+        self.contact_off = [rest[list(lb.contacts)] - rest[lb.end] for lb in limbs]
+        # a foot's skin: its sole points and the capsules around its ankle and toe joints
+        self.foot_skin = [np.array(list(limbs[k].contacts) + [limbs[k].end]
+                                   + _subtree(skel, limbs[k].end)) for k in self.feet]
         self.pelvis_rest = rest[int(np.flatnonzero(skel.parents < 0)[0])]
         self.flinch_joints = {skel.index(j): w for j, w in self.cfg.flinch.weights.items()
                               if j in skel.names}
@@ -439,11 +453,16 @@ class Display:
         self.progress = np.zeros((n, nl))  # of a release or a step
         self.duration = np.ones((n, nl))
         self.arc = np.zeros((n, nl))  # step height of the current step
-        self.anchor = np.zeros((n, nl, 3))  # where a locked end joint (or hand tip) stays
+        self.pivot = np.zeros((n, nl, 3))  # where a locked limb's landing contact stays
+        self.pivot_off = np.zeros((n, nl, 3))  # that contact in the end joint's frame
+        self._end_r = np.tile(np.eye(3), (n, nl, 1, 1))  # the keyframe end joints now
         self.yaw = np.zeros((n, nl))  # heading of a locked foot
         self._prev_ends: np.ndarray | None = None
         self.settled = np.zeros(n, dtype=bool)
         self.sole_frozen = np.zeros((n, nl))  # a releasing limb's contact height at release
+        self._drop = np.zeros(n)  # how far the hips sink below the support for the legs' reach
+        self.carry = np.zeros((n, nl))  # how much each limb carries the body
+        self._dy: np.ndarray | None = None  # the root's offset off the rigid body, last update
         self._speed = np.zeros((n, nl))  # the keyframe end joints' horizontal speed
         self._sole_now = np.zeros((n, nl))
 
@@ -505,7 +524,7 @@ class Display:
         self._acting = acting
         if cfg.flinch.enabled:
             local = self._flinch(dt, local, quat, r, force, point)
-        local = self._limit(dt, frame.t, local, edited)
+        local = self._limit(dt, frame.t, local, self._prev_local, free=edited)
         self._prev_local = local
         if not cfg.ground.enabled:
             return self._pose(frame.t, local, quat, r, np.zeros((self.n, self.n_limbs), bool))
@@ -582,13 +601,12 @@ class Display:
 
     # -- joint speed limit -------------------------------------------------------------------
 
-    def _limit(self, dt: float, t: float, local: np.ndarray, free: np.ndarray | None = None
-               ) -> np.ndarray:
-        """The keyframe pose turned from the last one no faster than ``max_joint_speed``,
-        except just after an impact and for the joints ``free`` (N, J) (the feet's IK then
-        follows the ground)."""
+    def _limit(self, dt: float, t: float, local: np.ndarray, prev: np.ndarray | None,
+               free: np.ndarray | None = None) -> np.ndarray:
+        """The keyframe pose ``local`` turned from ``prev`` no faster than
+        ``max_joint_speed``, except just after an impact and for the joints ``free`` (N, J)
+        (the feet's IK then follows the ground)."""
         lim = self.cfg.limits
-        prev = self._prev_local
         if prev is None or not lim.enabled:
             return local
         angle = rot.angle_between(prev, local)
@@ -616,13 +634,13 @@ class Display:
         h = self._heights(point_positions(skel, wr, wp))
         # the support if nothing is planted: the lowest part, of the trunk when lying
         lying = _smoothstep(tilt_angle(rot.to_matrix(quat)), g.lying_from, g.lying_to)
-        trunk_low = h[:, self.trunk].min(axis=1)
-        free_low = (1.0 - lying) * h.min(axis=1) + lying * trunk_low
+        hard_low = h[:, self.hard].min(axis=1)
+        free_low = (1.0 - lying) * h.min(axis=1) + lying * hard_low
         # how high each limb's contact is: a foot's as if it stood flat, a hand's tip
         contact = np.stack([h[:, c].min(axis=1) for c in self.contacts], axis=1)
         sole = np.where(self.is_foot, wp[:, self.ends, 1] - self.end_height, contact)
         def support() -> np.ndarray:  # lying, the trunk rests on the floor whatever the limbs do
-            return -((1.0 - lying) * self._support(free_low, trunk_low, sole) + lying * trunk_low)
+            return -((1.0 - lying) * self._support(free_low, hard_low, sole) + lying * hard_low)
 
         dy = support()
         ik_rows = np.zeros((self.n, self.n_limbs), dtype=bool)
@@ -630,50 +648,71 @@ class Display:
             warped = self._warp(frame, wp[:, self.ends], wp[:, self.uppers], 1.0 - lying)
             ik_rows = np.linalg.norm(warped - wp[:, self.ends], axis=-1) > 1e-5
             self._step_locks(dt, frame, state, b, wr[:, self.ends], warped + dy[:, None, None] * UP,
-                             contact + dy[:, None], sole + dy[:, None], rest)
+                             contact + dy[:, None], sole + dy[:, None], rest, h + dy[:, None])
+            step = np.inf if self._dy is None else dt / SUPPORT_TIME
+            self.carry = np.clip(np.where(self.mode == PLANTED, self.carry + step,
+                                          np.minimum(self.carry - step, self.weight)), 0.0, 1.0)
             dy = support()  # as the locks now hold
+            if self._dy is not None:  # the root moves off the rigid body at a person's pace
+                most = ROOT_RATE * dt
+                dy = np.clip(dy, self._dy - most, self._dy + most)
+            self._dy = dy
             ends = warped + dy[:, None, None] * UP
-            drop = self._reach(wp[:, self.uppers] + dy[:, None, None] * UP, ends, ik_rows)
+            room = np.maximum(0.0, hard_low + dy)  # how far the hard points are off the floor
+            drop = self._reach(wp[:, self.uppers] + dy[:, None, None] * UP, ends, ik_rows, room)
+            if dt > 0.0:  # the hips sink and rise at a person's pace
+                most = DROP_RATE * dt
+                drop = np.clip(drop, self._drop - most, self._drop + most)
+            self._drop = drop
             dy = dy - drop
-            ends = ends - drop[:, None, None] * UP
+            # a foot off the floor keeps its height as the hips sink: its knee bends instead
+            free = (1.0 - self.weight) * self.is_foot
+            ends = ends - ((1.0 - free) * drop[:, None])[..., None] * UP
+            ik_rows |= (free > 0.0) & (drop[:, None] > 1e-6)
         wp = wp + dy[:, None, None] * UP  # the keyframe pose on its root as displayed
         ik_rows |= self.weight > 0.0
         if ik_rows.any():
             local = self._solve_locks(local, wr, wp, quat, ends, ik_rows)
-        if ik_rows.any():
             wr, wp = world_pose(skel, quat, r + dy[:, None] * UP, local)
         root_p = r + dy[:, None] * UP
-        local, wr, wp = self._clamp_limbs(local, quat, root_p, wr, wp)
+        for _ in range(CLAMP_PASSES):
+            local, wr, wp = self._clamp_limbs(local, quat, root_p, wr, wp)
+        on_feet = np.isin(state, (UPRIGHT, STANDING_UP))
+        if self.feet.size and on_feet.any():
+            local, wr, wp = self._feet_down(local, quat, root_p, wr, wp, on_feet)
         pts = point_positions(skel, wr, wp)
         # the lowest part touches the floor: nothing below it, nothing floating above it (a
         # locked limb that reaches its lock is on the floor already)
         sink = -self._heights(pts).min(axis=1)[:, None]
-        planted = (self.mode == PLANTED) & (self.weight >= 1.0 - 1e-9)
+        planted = self.mode == PLANTED
         return DisplayedPose(frame.t, skel, local, quat, root_p + sink * UP,
                              wr, wp + sink[..., None] * UP, pts + sink[..., None] * UP, planted)
 
-    def _support(self, free_low: np.ndarray, trunk_low: np.ndarray, sole: np.ndarray
+    def _support(self, free_low: np.ndarray, hard_low: np.ndarray, sole: np.ndarray
                  ) -> np.ndarray:
         """Height (N,) of what the body stands on: blends from the lowest part to the locked
         limbs' contacts as their locks take hold (the highest locked one touches; IK lowers
-        the others onto the floor), never letting the trunk sink. A limb letting go counts at
-        the height it had then, fading with its lock, so the body does not follow it up."""
-        w = self.weight
+        the others onto the floor), never lowering the trunk, a knee or an elbow (``hard_low``)
+        through the floor. A limb letting go counts at the height it had then, fading with its
+        lock, so the body does not follow it up. How much each limb carries the body
+        (``carry``) blends in and out more slowly than its lock, so the hips do not jump."""
+        w = self.carry
         on = w > 0.0
         if not on.any():
             return free_low
         sole = np.where(self.mode == MOVING, self.sole_frozen, sole)
         low = np.where(on, sole, np.inf).min(axis=1, keepdims=True)
         eff = np.where(on, w * sole + (1.0 - w) * low, -np.inf).max(axis=1)
-        planted = np.minimum(np.where(np.isfinite(eff), eff, free_low), trunk_low)
+        planted = np.minimum(np.where(np.isfinite(eff), eff, free_low), hard_low)
         most = w.max(axis=1)
         return most * planted + (1.0 - most) * free_low
 
     def _warp(self, frame: BodyFrame, ends: np.ndarray, uppers: np.ndarray, upright: np.ndarray
               ) -> np.ndarray:
         """Feet placed for strides longer than the keyframes': past the cadence cap the cycle
-        slows, so each foot's reach from its hip along the direction of travel grows by the
-        speed over what the capped cycle covers (the stance foot keeps pace with the ground).
+        slows, so each leg swings wider at the hip, its reach along the direction of travel
+        grown by the speed over what the capped cycle covers (the stance foot keeps pace with
+        the ground). The hip-to-ankle distance stays the keyframes', and so do the knees.
         ``upright`` (N,) in [0, 1] fades it out as the body tips over."""
         s = self.cfg.stride
         if not s.enabled or not self.feet.size:
@@ -682,21 +721,28 @@ class Display:
         out = ends.copy()
         for axis, m in zip((exc, ezc), self._maps, strict=True):
             speed = np.abs(np.sum(axis * frame.rdot, axis=1))
-            k = (np.maximum(1.0, speed / (s.max_cadence * m.stride)) - 1.0) * upright
-            if not np.any(k > 0.0):
+            k = 1.0 + (np.maximum(1.0, speed / (s.max_cadence * m.stride)) - 1.0) * upright
+            if not np.any(k > 1.0):
                 continue
-            off = np.sum((ends - uppers)[:, self.feet] * axis[:, None], axis=-1)
-            out[:, self.feet] += (k[:, None] * off)[..., None] * axis[:, None]
+            v = (out - uppers)[:, self.feet]  # (N, F, 3) hip to ankle
+            a = axis[:, None, :]
+            x = np.sum(v * a, axis=-1)
+            y = v[..., 1]
+            reach = np.sqrt(x * x + y * y)
+            x2 = np.clip(k[:, None] * x, -WARP_REACH * reach, WARP_REACH * reach)
+            y2 = -np.sqrt(np.maximum(reach * reach - x2 * x2, 0.0))
+            out[:, self.feet] = uppers[:, self.feet] + v + (x2 - x)[..., None] * a + (
+                (y2 - y)[..., None] * UP)
         return out
 
     def _step_locks(self, dt: float, frame: BodyFrame, state: np.ndarray, b: np.ndarray,
                     end_r: np.ndarray, ends: np.ndarray, contact: np.ndarray, sole: np.ndarray,
-                    rest: np.ndarray | None) -> None:
+                    rest: np.ndarray | None, heights: np.ndarray) -> None:
         """Advance each limb's lock: plant, hold, release when lifted, step when forced.
 
         ``end_r`` (N, L, 3, 3) and ``ends`` (N, L, 3): the keyframe end joints on the ground;
         ``contact`` and ``sole`` (N, L) their contacts' heights above the floor (``sole``: a
-        foot's as if it stood flat).
+        foot's as if it stood flat); ``heights`` (N, P) every point's.
         """
         ft = self.cfg.feet
         n, nl = self.n, self.n_limbs
@@ -709,11 +755,14 @@ class Display:
         if dt > 0.0 or self._prev_ends is None:
             self._prev_ends = ends
         self._sole_now = sole
+        self._end_r = end_r
         sole_up = end_r[..., 1, 1]  # the sole's normal, vertical part
         allowed = np.ones((n, nl), dtype=bool)
         allowed[:, self.feet] = (sole_up[:, self.feet] > math.cos(ft.foot_tilt)) & self._stance(
             frame, state, b)
-        allowed[:, ~self.is_foot] = ft.hands
+        # hands carry the body only while it stands up (lying, they are just kept out of the
+        # floor; upright, they never reach it)
+        allowed[:, ~self.is_foot] = ft.hands & (state == STANDING_UP)[:, None]
         can_plant = allowed & (contact < ft.plant_height) & (speed < ft.plant_speed)
         lifted = ~allowed | (contact > ft.lift_height)
         # releases and steps run their course, then the limb is free
@@ -723,7 +772,18 @@ class Display:
         # plant: lock the end joint where it is, its contact on the floor
         new = (self.mode == FREE) & can_plant
         if new.any():
-            self.anchor[new] = ends[new] - sole[new][:, None] * UP
+            # the contact that touches first stays where it lands: the foot rolls onto the
+            # floor about it (heel strike), it does not slide
+            for k in range(nl):
+                rows = np.flatnonzero(new[:, k])
+                if not rows.size:
+                    continue
+                touch = np.argmin(heights[np.ix_(rows, self.contacts[k])], axis=1)
+                off = self.contact_off[k][touch]
+                at = ends[rows, k] + np.einsum("nab,nb->na", end_r[rows, k], off)
+                at[:, 1] = 0.0
+                self.pivot[rows, k] = at
+                self.pivot_off[rows, k] = off
             self.yaw[new] = _heading(end_r[new])
             self.mode[new] = PLANTED
         planted = self.mode == PLANTED
@@ -733,7 +793,9 @@ class Display:
         self._start(planted & lifted, ft.release_time, 0.0)
         # step when it drifts or twists too far from where the keyframes put it
         planted = self.mode == PLANTED
-        drift = np.linalg.norm((self.anchor - ends)[..., [0, 2]], axis=-1)
+        # how far the lock holds its contact from where the keyframes put that contact
+        held = ends + np.einsum("nlab,nlb->nla", end_r, self.pivot_off)
+        drift = np.linalg.norm((self.pivot - held)[..., [0, 2]], axis=-1)
         twist = np.abs(_wrap(self.yaw - _heading(end_r))) * self.is_foot
         limit = np.full((n, nl), ft.max_drift)
         if rest is not None:
@@ -794,28 +856,47 @@ class Display:
             forced[:, feet] = keep
         self._start(forced, self.cfg.feet.step_time, self.cfg.feet.step_height)
 
+    def _lock_turn(self, weight: np.ndarray | float) -> np.ndarray:
+        """(N, L, 3, 3) how each end joint turns under its lock: a foot from the keyframes'
+        toward flat (its locked heading) by ``weight``; a hand as the keyframes turn it."""
+        yaw = self.yaw
+        flat = np.stack([np.cos(0.5 * yaw), np.zeros_like(yaw), np.sin(0.5 * yaw),
+                         np.zeros_like(yaw)], axis=-1)
+        w = np.broadcast_to(np.asarray(weight, float), yaw.shape)[..., None]
+        turn = rot.to_matrix(rot.slerp(rot.from_matrix(self._end_r), flat, w))
+        return np.where(self.is_foot[None, :, None, None], turn, self._end_r)
+
+    def _locked(self, turn: np.ndarray) -> np.ndarray:
+        """(N, L, 3) where the end joints are when their landing contacts stay put and they
+        turn by ``turn``."""
+        return self.pivot - np.einsum("nlab,nlb->nla", turn, self.pivot_off)
+
     def _lock_targets(self, ends: np.ndarray) -> np.ndarray:
         """(N, L, 3) where each end joint goes: from the keyframes toward its lock by the
         lock's weight, lifted along a step's arc."""
         arc = np.where(self.mode == MOVING,
                        self.arc * np.sin(math.pi * np.clip(self.progress, 0.0, 1.0)), 0.0)
-        return ends + self.weight[..., None] * (self.anchor - ends) + arc[..., None] * UP
+        locked = self._locked(self._lock_turn(self.weight))
+        return ends + self.weight[..., None] * (locked - ends) + arc[..., None] * UP
 
-    def _reach(self, hips: np.ndarray, ends: np.ndarray, warped: np.ndarray) -> np.ndarray:
-        """How far (N,) to lower the root, at most ``max_pelvis_drop``, so that locked limbs
-        reach their locks and ``warped`` (N, L) ones their longer strides; a locked limb that
-        cannot be reached even so steps at once."""
-        most = self.cfg.ground.max_pelvis_drop
+    def _reach(self, hips: np.ndarray, ends: np.ndarray, warped: np.ndarray, room: np.ndarray
+               ) -> np.ndarray:
+        """How far (N,) to lower the root, at most ``max_pelvis_drop`` and never putting the
+        trunk, a knee or an elbow through the floor (``room`` (N,)), so that locked limbs reach
+        their locks and ``warped`` (N, L) ones their longer strides; a locked limb that cannot
+        be reached even so steps at once."""
+        most = np.minimum(self.cfg.ground.max_pelvis_drop, room)[:, None]
         target = self._lock_targets(ends)
         reach = (self.l1 + self.l2)[None, :] * ik.REACH
         dh = np.linalg.norm((target - hips)[..., [0, 2]], axis=-1)
         need = hips[..., 1] - target[..., 1] - np.sqrt(np.maximum(reach * reach - dh * dh, 0.0))
         on = self.weight > 0.0
-        fail = on & ((dh >= reach) | (need > most))
+        fail = on & ((dh >= reach) | (need > most + 1e-9))
         if fail.any():
             self._force_steps(fail)
             self._update_weights()
-        return np.clip(np.where((on | warped) & ~fail, need, 0.0), 0.0, most).max(axis=1)
+        return np.minimum(np.maximum(np.where((on | warped) & ~fail, need, 0.0), 0.0),
+                          most).max(axis=1)
 
     def _solve_locks(self, local: np.ndarray, world_r: np.ndarray, world_p: np.ndarray,
                      quat: np.ndarray, ends: np.ndarray, which: np.ndarray) -> np.ndarray:
@@ -824,33 +905,56 @@ class Display:
         rows = np.argwhere(which)
         i, k = rows[:, 0], rows[:, 1]
         target = self._lock_targets(ends)[i, k]
-        yaw = self.yaw[i, k]
-        flat = np.stack([np.cos(0.5 * yaw), np.zeros_like(yaw), np.sin(0.5 * yaw),
-                         np.zeros_like(yaw)], axis=-1)
-        end_r = world_r[i, self.ends[k]]
-        turn = rot.to_matrix(rot.slerp(rot.from_matrix(end_r), flat, self.weight[i, k, None]))
+        turn = self._lock_turn(self.weight)[i, k]
         return ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target,
                         turn, self.is_foot[k])
+
+    def _feet_down(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
+                   world_r: np.ndarray, world_p: np.ndarray, which: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Characters ``which`` (N,) stand or get up on their feet: where both feet hover
+        above the floor, the lower one is brought down onto it (then kept out of it)."""
+        h = self._heights(point_positions(self.skel, world_r, world_p))
+        gap = np.stack([h[:, self.foot_skin[k]].min(axis=1) for k in range(len(self.feet))],
+                       axis=1)
+        low = np.argmin(gap, axis=1)
+        lift = gap[np.arange(self.n), low]
+        go = which & (lift > FEET_DOWN_MIN)
+        if not go.any():
+            return local, world_r, world_p
+        i = np.flatnonzero(go)
+        rows = np.column_stack([i, self.feet[low[i]]])
+        target = world_p[i, self.ends[rows[:, 1]]] - lift[i, None] * UP
+        local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target)
+        world_r, world_p = world_pose(self.skel, quat, root_p, local)
+        return self._clamp_limbs(local, quat, root_p, world_r, world_p)
 
     def _clamp_limbs(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
                      world_r: np.ndarray, world_p: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lift every limb that reaches below the floor just onto it; the pose after."""
+        """Lift every limb that reaches below the floor just onto it: by its end (a toe, a
+        hand), or, where its knee or elbow is what sinks, by swinging it up about the hip or
+        shoulder. Returns the pose after."""
         h = self._heights(point_positions(self.skel, world_r, world_p))
         pen = np.stack([np.maximum(0.0, -h[:, m].min(axis=1)) for m in self.members], axis=1)
         rows = np.argwhere(pen > 1e-5)
         if len(rows) == 0:
             return local, world_r, world_p
         i, k = rows[:, 0], rows[:, 1]
-        target = world_p[i, self.ends[k]] + pen[i, k, None] * UP
+        mids = np.array([lb.mid for lb in self.skel.limbs])[k]
+        a, m, e = world_p[i, self.uppers[k]], world_p[i, mids], world_p[i, self.ends[k]]
+        lift = pen[i, k]
+        by_mid = -h[i, mids] >= lift - 1e-9
+        swing = rot.between(m - a, m + lift[:, None] * UP - a)
+        target = np.where(by_mid[:, None], a + rot.rotate(swing, e - a), e + lift[:, None] * UP)
         local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target)
         return (local, *world_pose(self.skel, quat, root_p, local))
 
 
 # what :meth:`Display.continue_from` carries over (besides the correspondence)
-_STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t", "_acting", "mode",
-          "weight", "progress", "duration", "arc", "anchor", "yaw", "_prev_ends", "_speed",
-          "settled", "sole_frozen")
+_STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t",
+          "_acting", "mode", "weight", "progress", "duration", "arc", "pivot", "pivot_off", "yaw",
+          "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "carry", "_dy")
 
 
 def _subtree(skel: Skeleton, j: int) -> list[int]:

@@ -3,12 +3,14 @@ prints and the tests hold (issue 11), measured on the very points the renderer d
 
 - **penetration**: the deepest any point (joints, heels, toe tips, hand tips) goes below the
   floor, over every frame;
-- **float**: while the rigid body is upright or standing up, the highest the lowest foot
-  contact (heel or toe tip) rises above the floor;
+- **float**: while the rigid body is upright or standing up, the highest the lowest point of
+  the feet rises above the floor (the heels and toe tips, and the skin around the ankle and
+  toe joints: a foot lying on its instep touches too);
 - **slide**: over each stance phase (consecutive frames in which a foot is planted; for poses
   without plant flags, those in which its lowest contact is within ``STANCE_HEIGHT`` of the
-  floor or below it), how far the foot's contacts move horizontally from where the phase began:
-  the 95th percentile and the largest over all phases;
+  floor or below it), how far a point of the sole (heel, toe tip) moves along the floor while it
+  touches it (within ``STANCE_HEIGHT``), from where it first touched: a foot rolling from the
+  heel onto its toes does not slide. The 95th percentile and the largest over all phases;
 - **planted share while walking**: of the frames in which the rigid body is upright and moving
   faster than ``WALKING``, the share of (frame, foot) pairs planted;
 - **joint step**: the largest turn of any joint between consecutive frames, outside the
@@ -61,20 +63,23 @@ def pose_figures(skel: Skeleton, t: np.ndarray, points: np.ndarray, local: np.nd
     the force acting on it."""
     feet = [k for k, lb in enumerate(skel.limbs) if lb.kind == "foot"]
     contacts = [list(skel.limbs[k].contacts) for k in feet]
+    clearance = skel.clearance()
+    skin = [c + [skel.limbs[k].end] + list(np.flatnonzero(skel.parents == skel.limbs[k].end))
+            for k, c in zip(feet, contacts, strict=True)]
     onset = (force > IMPACT_FORCE) & ~np.vstack([np.zeros((1, force.shape[1]), bool),
                                                  force[:-1] > IMPACT_FORCE])
     out = []
     for i in range(points.shape[1]):
         y = points[:, i, :, 1]
         upright = np.isin(state[:, i], ["upright", "standing_up"])
-        lowest = np.min([y[:, c].min(axis=1) for c in contacts], axis=0)
+        lowest = np.min([(y[:, c] - clearance[c]).min(axis=1) for c in skin], axis=0)
         walking = (state[:, i] == "upright") & (speed[:, i] > WALKING)
         slides, shares = [], []
         for f, c in zip(feet, contacts, strict=True):
             stance = (planted[:, i, f] if planted is not None
                       else y[:, c].min(axis=1) < STANCE_HEIGHT)
             shares.append(stance[walking])
-            slides += _slides(points[:, i, c][..., [0, 2]].mean(axis=1), stance)
+            slides += _slides(points[:, i, c], stance)
         share = np.concatenate(shares)
         turn = np.degrees(rot.angle_between(local[1:, i], local[:-1, i])).max(axis=1)
         after = np.zeros(len(t) - 1, dtype=bool)
@@ -91,12 +96,20 @@ def pose_figures(skel: Skeleton, t: np.ndarray, points: np.ndarray, local: np.nd
     return out
 
 
-def _slides(xz: np.ndarray, stance: np.ndarray) -> list[float]:
-    """How far (T, 2) positions move from each stance phase's first frame (phases of two
-    frames or more)."""
+def _slides(sole: np.ndarray, stance: np.ndarray) -> list[float]:
+    """Per stance phase (of two frames or more), the farthest any sole point (T, C, 3) moves
+    along the floor from where it first touched it in the phase, while it touches it."""
     out = []
     edges = np.diff(np.concatenate([[0], stance.astype(int), [0]]))
     for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
-        if b - a >= 2:
-            out.append(float(np.linalg.norm(xz[a:b] - xz[a], axis=1).max()))
+        if b - a < 2:
+            continue
+        worst = 0.0
+        for c in range(sole.shape[1]):
+            p = sole[a:b, c]
+            down = np.flatnonzero(p[:, 1] < STANCE_HEIGHT)
+            if down.size:
+                d = np.linalg.norm((p[down] - p[down[0]])[:, [0, 2]], axis=1)
+                worst = max(worst, float(d.max()))
+        out.append(worst)
     return out

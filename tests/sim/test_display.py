@@ -1,5 +1,5 @@
-"""The display layers (sim/display.py): their config, the public API, the two-bone IK, and
-that switched off they give exactly the keyframe pose of the correspondence function."""
+"""The display layers (sim/display.py): their config, the public API, the two-bone IK and the
+stride calibration (their behaviour over the Figure 9 grid: test_display_grid.py)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,6 @@ from common.errors import ConfigError
 from common.settings import file_keys
 from sim import ik
 from sim.config import load_sim_config
-from sim.correspondence import Animator, behavior_indices
 from sim.display import (
     LAYERS,
     BodyFrame,
@@ -28,7 +27,7 @@ from sim.display import (
 from sim.impacts import Impact
 from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
-from sim.skeleton import forward_kinematics, point_positions, rest_quats, world_pose
+from sim.skeleton import point_positions, rest_quats, world_pose
 from sim.world import World
 
 
@@ -72,24 +71,6 @@ def test_a_partial_file_keeps_the_other_defaults_and_bad_keys_are_refused():
         display_config(parse_toml_text("[flinch]\ngian = 3\n", "my.toml"))
     with pytest.raises(ConfigError, match=r"\[feet\] lift_height = 0.01: must be >= "):
         display_config(parse_toml_text("[feet]\nlift_height = 0.01\n", "my.toml"))
-
-
-def test_switched_off_it_is_the_keyframe_pose_in_s_r_exactly(space, pushed):
-    off = Display(space, 3, load_display_config().off())
-    anim = Animator(space, 3)
-    prev = pushed[0].t
-    for f in pushed:
-        pose = off.update(f)
-        q = anim.update(f.t - prev, f.rdot, f.theta, behavior_indices(space.kset, f.behavior))
-        prev = f.t
-        np.testing.assert_array_equal(pose.local, q)
-        np.testing.assert_array_equal(pose.root_p, f.r)
-        np.testing.assert_array_equal(pose.root_q, f.quat)
-        s_r = forward_kinematics(space.kset.skeleton, q)[..., :3, 3]  # what was drawn before
-        body = rot.to_matrix(f.quat)
-        np.testing.assert_allclose(pose.world_p, f.r[:, None] + np.einsum(
-            "nab,njb->nja", body, s_r), atol=1e-12)
-        assert not pose.planted.any()
 
 
 def test_the_displayed_pose_names_its_points_and_splits_and_joins(space, pushed):
