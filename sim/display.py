@@ -58,7 +58,6 @@ CLAMP_PASSES = 2  # lifting a limb by its end turns it a little: a second pass t
 FEET_DOWN_MIN = 0.002  # m: a foot hovering less than this is on the floor
 DROP_RATE = 0.5  # m/s the hips may sink or rise for the legs' reach
 WARP_REACH = 0.9  # a leg swung wider for a long stride reaches at most this far forward
-SUPPORT_TIME = 0.2  # s for a limb to take the body's weight, or to give it up
 ROOT_RATE = 0.5  # m/s the root may move off the rigid body vertically
 
 
@@ -443,7 +442,7 @@ class Display:
         self.animator = Animator(self.space, n, maps=self._maps, max_rate=cap)
         self._t: float | None = None
         self._prev_local: np.ndarray | None = None
-        self._edited_from: PoseSpace | None = None
+        self._posed_by: PoseSpace | None = None  # the set whose pose is _prev_local
         self._flinch_x = np.zeros((n, 3))
         self._flinch_v = np.zeros((n, 3))
         self._impact_t = np.full(n, -np.inf)
@@ -461,7 +460,6 @@ class Display:
         self.settled = np.zeros(n, dtype=bool)
         self.sole_frozen = np.zeros((n, nl))  # a releasing limb's contact height at release
         self._drop = np.zeros(n)  # how far the hips sink below the support for the legs' reach
-        self.carry = np.zeros((n, nl))  # how much each limb carries the body
         self._dy: np.ndarray | None = None  # the root's offset off the rigid body, last update
         self._speed = np.zeros((n, nl))  # the keyframe end joints' horizontal speed
         self._sole_now = np.zeros((n, nl))
@@ -479,8 +477,8 @@ class Display:
         if weights is not None and weights.shape[1] == len(self.kset.behaviors):
             self.animator.weights = weights.copy()
         same = other.skel.n_joints == self.skel.n_joints and other.n_limbs == self.n_limbs
-        self._edited_from = other.space if same and other.space is not self.space else None
-        for name in _STATE:
+
+        for name in _STATE + ("_posed_by",):
             value = getattr(other, name)
             if same or not isinstance(value, np.ndarray) or name.startswith("_flinch"):
                 setattr(self, name, value.copy() if isinstance(value, np.ndarray) else value)
@@ -493,13 +491,35 @@ class Display:
             raise ValueError(f"this display has {self.n} characters, the frame {frame.n}")
         if self._t is not None and frame.t < self._t:
             self._reset()
+        if self._t is not None and frame.t - self._t < MIN_DT:
+            # the same moment again (a frame on a sample, a pose just taken over): posed as
+            # it is now, nothing advances
+            saved = self._save()
+            pose = self._update(0.0, frame)
+            self._restore(saved)
+            return pose
         dt = 0.0 if self._t is None else frame.t - self._t
-        if dt < MIN_DT:  # the same moment again (a frame on a sample): nothing advances
-            dt = 0.0
-        else:
-            self._t = frame.t
-        if self._t is None:
-            self._t = frame.t
+        self._t = frame.t
+        return self._update(dt, frame)
+
+    def _save(self) -> dict:
+        corr = self.animator.correspondence
+        state = {name: getattr(self, name) for name in _STATE + ("_posed_by",)}
+        state = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in state.items()}
+        state["corr"] = (corr.d_front.copy(), corr.d_side.copy(), corr.shift.copy(),
+                         None if corr._rate is None else corr._rate.copy())
+        w = self.animator.weights
+        state["weights"] = None if w is None else w.copy()
+        return state
+
+    def _restore(self, state: dict) -> None:
+        corr = self.animator.correspondence
+        corr.d_front, corr.d_side, corr.shift, corr._rate = state.pop("corr")
+        self.animator.weights = state.pop("weights")
+        for name, value in state.items():
+            setattr(self, name, value)
+
+    def _update(self, dt: float, frame: BodyFrame) -> DisplayedPose:
         cfg = self.cfg
         b = behavior_indices(self.kset, frame.behavior)
         state = np.array([STATE_NAMES.index(s) for s in frame.state])
@@ -510,11 +530,13 @@ class Display:
             self._settle(dt, rest)
         local = self.animator.update(dt, frame.rdot, frame.theta, b)
         edited = None
-        if self._edited_from is not None:  # the first pose of a set that replaced another
+        if self._posed_by is not None and self._posed_by is not self.space:
+            # the last pose came from another set (a reloaded one): what this one changes
+            # shows at once, the rest keeps its history
             q = self.animator.correspondence.coords(frame.theta)
-            before = self.animator.blend(q, self.animator.weights, self._edited_from)
+            before = self.animator.blend(q, self.animator.weights, self._posed_by)
             edited = rot.angle_between(before, local) > 1e-9
-            self._edited_from = None
+        self._posed_by = self.space
         if not cfg.enabled:
             return self._pose(frame.t, local, quat, r, np.zeros((self.n, self.n_limbs), bool))
         force = np.zeros((self.n, 3)) if frame.force is None else np.asarray(frame.force, float)
@@ -649,9 +671,6 @@ class Display:
             ik_rows = np.linalg.norm(warped - wp[:, self.ends], axis=-1) > 1e-5
             self._step_locks(dt, frame, state, b, wr[:, self.ends], warped + dy[:, None, None] * UP,
                              contact + dy[:, None], sole + dy[:, None], rest, h + dy[:, None])
-            step = np.inf if self._dy is None else dt / SUPPORT_TIME
-            self.carry = np.clip(np.where(self.mode == PLANTED, self.carry + step,
-                                          np.minimum(self.carry - step, self.weight)), 0.0, 1.0)
             dy = support()  # as the locks now hold
             if self._dy is not None:  # the root moves off the rigid body at a person's pace
                 most = ROOT_RATE * dt
@@ -660,7 +679,7 @@ class Display:
             ends = warped + dy[:, None, None] * UP
             room = np.maximum(0.0, hard_low + dy)  # how far the hard points are off the floor
             drop = self._reach(wp[:, self.uppers] + dy[:, None, None] * UP, ends, ik_rows, room)
-            if dt > 0.0:  # the hips sink and rise at a person's pace
+            if self._dy is not None:  # the hips sink and rise at a person's pace
                 most = DROP_RATE * dt
                 drop = np.clip(drop, self._drop - most, self._drop + most)
             self._drop = drop
@@ -694,9 +713,8 @@ class Display:
         limbs' contacts as their locks take hold (the highest locked one touches; IK lowers
         the others onto the floor), never lowering the trunk, a knee or an elbow (``hard_low``)
         through the floor. A limb letting go counts at the height it had then, fading with its
-        lock, so the body does not follow it up. How much each limb carries the body
-        (``carry``) blends in and out more slowly than its lock, so the hips do not jump."""
-        w = self.carry
+        lock, so the body does not follow it up."""
+        w = self.weight
         on = w > 0.0
         if not on.any():
             return free_low
@@ -954,7 +972,7 @@ class Display:
 # what :meth:`Display.continue_from` carries over (besides the correspondence)
 _STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t",
           "_acting", "mode", "weight", "progress", "duration", "arc", "pivot", "pivot_off", "yaw",
-          "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "carry", "_dy")
+          "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "_dy")
 
 
 def _subtree(skel: Skeleton, j: int) -> list[int]:

@@ -169,7 +169,7 @@ def test_a_weak_push_shows_at_once_its_height_readable(grid):
 
 @pytest.mark.xfail(strict=True, reason="the IK legs of the strong pushes' 2-3 m/s backward run "
                    "turn up to ~60 deg in a frame (knees near full stretch), weak pushes' up to "
-                   "~29 deg once as they settle; the keyframe pose itself keeps the limit "
+                   "~25 deg; the keyframe pose itself keeps the limit "
                    "(test_the_keyframe_pose_keeps_to_the_joint_speed_limit)")
 def test_joints_turn_no_more_than_25_degrees_a_frame(grid):
     turn = np.degrees(rot.angle_between(grid.local[1:], grid.local[:-1])).max(axis=2)
