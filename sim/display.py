@@ -120,7 +120,7 @@ class FeetConfig:
                                   doc="a contact this close to the floor can plant")
     lift_height: float = setting(0.05, min=0.0, min_exclusive=True, unit="m",
                                  doc="the keyframes lifting it this high release it")
-    plant_speed: float = setting(0.6, min=0.0, min_exclusive=True, unit="m/s",
+    plant_speed: float = setting(0.3, min=0.0, min_exclusive=True, unit="m/s",
                                  doc="a contact moving faster in the keyframes cannot plant")
     foot_tilt: float = setting(math.radians(55.0), min=0.0, max=90.0, degrees=True,
                                doc="a sole tilted more from the floor cannot plant")

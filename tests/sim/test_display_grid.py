@@ -21,7 +21,7 @@ from sim.interpolation import PoseSpace
 from sim.keyframes import load_keyframe_set
 from sim.pose_figures import IMPACT_FORCE, IMPACT_WINDOW, _slides, pose_figures
 from sim.skeleton import forward_kinematics
-from sim.state import STATE_NAMES
+from sim.state import STATE_NAMES, tilt_angle
 from sim.world import World
 
 PUSH_AT = 0.5  # s
@@ -94,8 +94,20 @@ def test_no_point_goes_below_the_floor(grid):
 
 
 def test_no_foot_floats_while_upright_or_standing_up(grid):
-    floats = np.array([f.float_height for f in grid.figures()])
-    assert floats.max() <= 0.01, (GRID[int(floats.argmax())], floats.max())
+    """Upright, or standing up once the body rises onto its feet (tilted less than 60 degrees:
+    before that it still lies, on the insteps it has landed on)."""
+    skel = grid.space.kset.skeleton
+    clearance = skel.clearance()
+    feet = [lb for lb in skel.limbs if lb.kind == "foot"]
+    skin = [list(lb.contacts) + [lb.end] + [int(j) for j in np.flatnonzero(skel.parents == lb.end)]
+            for lb in feet]
+    tilt = np.array([tilt_angle(rot.to_matrix(grid.frames[k].quat)) for k in grid.shown])
+    on_feet = (grid.state == "upright") | ((grid.state == "standing_up")
+                                           & (tilt < np.radians(60.0)))
+    lowest = np.min([(grid.points[..., s, 1] - clearance[s]).min(axis=-1) for s in skin], axis=0)
+    assert on_feet.any(axis=0).all()
+    worst = np.where(on_feet, lowest, 0.0).max(axis=0)
+    assert worst.max() <= 0.01, (GRID[int(worst.argmax())], worst.max())
 
 
 def test_planted_feet_stick_and_carry_the_walk(grid):
@@ -112,9 +124,9 @@ def test_planted_feet_stick_and_carry_the_walk(grid):
     assert share >= 0.4, share
 
 
-@pytest.mark.xfail(strict=True, reason="at the strong pushes' 2-3 m/s backward run (issue 17's "
-                   "controller runaway) locks release and re-plant within a few frames: "
-                   "stance slides p95 about 4 cm")
+@pytest.mark.xfail(strict=True, reason="stepping back at up to 2 m/s the locks release and "
+                   "re-plant within a few frames: the strong pushes' stance slides are about 2.4 "
+                   "cm p95")
 def test_planted_feet_stick_under_the_strong_pushes_too(grid):
     skel = grid.space.kset.skeleton
     feet = [k for k, lb in enumerate(skel.limbs) if lb.kind == "foot"]
@@ -167,9 +179,9 @@ def test_a_weak_push_shows_at_once_its_height_readable(grid):
             assert moved >= 0.05, (GRID[i], moved)
 
 
-@pytest.mark.xfail(strict=True, reason="the IK legs of the strong pushes' 2-3 m/s backward run "
-                   "turn up to ~60 deg in a frame (knees near full stretch), weak pushes' up to "
-                   "~25 deg; the keyframe pose itself keeps the limit "
+@pytest.mark.xfail(strict=True, reason="the IK legs (knees near full stretch, locks re-planting "
+                   "at up to 2 m/s) turn up to ~80 deg in a frame under strong pushes and ~40 "
+                   "under weak ones; the keyframe pose itself keeps the limit "
                    "(test_the_keyframe_pose_keeps_to_the_joint_speed_limit)")
 def test_joints_turn_no_more_than_25_degrees_a_frame(grid):
     turn = np.degrees(rot.angle_between(grid.local[1:], grid.local[:-1])).max(axis=2)
