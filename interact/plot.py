@@ -37,6 +37,7 @@ class Series:
 def series_from_recording(path: str | Path, allow_damaged: bool = False) -> Series:
     from interact.channels import applied, events, state
     from interact.recorder import read_recording
+    from interact.trajectories import check_states
 
     rec = read_recording(path, topics={state.CHANNEL.topic, applied.CHANNEL.topic,
                                        events.CHANNEL.topic})
@@ -46,7 +47,7 @@ def series_from_recording(path: str | Path, allow_damaged: bool = False) -> Seri
         raise UserError(f"{path}: no {state.CHANNEL.topic} messages to plot")
     t = np.array([m["sim_time"] for m in states])
     n = len(states[0]["characters"])
-    theta = state.column(states, "theta")
+    theta = check_states(path, states)[3]
     states_of, behavior = state.column(states, "state"), state.column(states, "behavior")
     # forces: per tick while acting; sample-and-hold onto the state times
     dt = float(rec.session.get("dt", "0.001"))

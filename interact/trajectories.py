@@ -17,7 +17,7 @@ from interact.recorder import read_recording
 from interact.session_config import load_session_config
 from render.trajectory import Trajectory
 from sim.config import SimConfig, load_sim_config
-from sim.trajectory import read_trajectory
+from sim.trajectory import POSITION_LIMIT, read_trajectory
 
 
 def load_trajectory(path: str | Path, allow_damaged: bool = False) -> Trajectory:
@@ -50,12 +50,13 @@ def trajectory_from_recording(path: str | Path, allow_damaged: bool = False) -> 
         if m["tick"] in row:
             force[k], point[k] = forces[row[m["tick"]]], points[row[m["tick"]]]
     t = np.array([m.get("sim_time", m["t"]) for m in states], float)
-    quat = state.column(states, "quat", float)
+    r, quat, rdot, theta = check_states(path, states)
+    check_finite(path, states, "force", force)
+    check_finite(path, states, "point", point, POSITION_LIMIT)
     quat /= np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
     ids = np.array([c["id"] for c in states[0]["characters"]])
-    return Trajectory(t, ids, state.column(states, "r", float), quat,
-                      state.column(states, "rdot", float), state.column(states, "theta", float),
-                      force, point, state.column(states, "state", object),
+    return Trajectory(t, ids, r, quat, rdot, theta, force, point,
+                      state.column(states, "state", object),
                       state.column(states, "behavior", object), str(path),
                       contacts=state.contacts_of(states))
 
@@ -69,3 +70,24 @@ def trajectory_config(path: str | Path, config: str | None = None) -> SimConfig:
         return load_session_config(None, rec.session.get("config_toml", ""),
                                    origin=f"{path} (recorded config)")[0]
     return load_sim_config(config)
+
+
+def check_states(path: str | Path, states: list[dict]) -> tuple[np.ndarray, ...]:
+    """``r``, ``quat``, ``rdot``, ``theta`` of /characters/state messages as (T, N, .)
+    arrays, refused (naming the tick) where not finite or a position beyond
+    :data:`sim.trajectory.POSITION_LIMIT`, as a trajectory CSV's row is."""
+    out = []
+    for name in ("r", "quat", "rdot", "theta"):
+        v = state.column(states, name, float)
+        check_finite(path, states, name, v, POSITION_LIMIT if name == "r" else np.inf)
+        out.append(v)
+    return tuple(out)
+
+
+def check_finite(path: str | Path, states: list[dict], name: str, v: np.ndarray,
+                 limit: float = np.inf) -> None:
+    bad = np.flatnonzero(~(np.abs(v) <= limit).reshape(len(states), -1).all(axis=1))
+    if len(bad):
+        beyond = f" or beyond {limit:g} m" if np.isfinite(limit) else ""
+        raise UserError(f"{path}: {state.CHANNEL.topic} at tick {states[int(bad[0])]['tick']}: "
+                        f"{name} is not finite{beyond}")

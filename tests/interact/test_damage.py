@@ -171,3 +171,34 @@ def test_replay_never_overwrites_its_input(recording, capsys, option):
                  str(recording.parent / "." / recording.name)]) == 2
     assert "is the same file as FILE" in capsys.readouterr().err
     assert recording.read_bytes() == before
+
+
+def test_a_recording_with_a_position_that_is_not_finite_is_refused_by_its_tick(tmp_path,
+                                                                                capsys):
+    """As a trajectory CSV's row: render and plot of a recording whose /characters/state
+    holds NaN (or 1e30) refuse it naming the tick, instead of drawing nothing or garbage."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from interact.channels import state as state_channel
+    from interact.recorder import Recorder
+    from sim.config import load_sim_config
+    from sim.world import World
+
+    world = World(load_sim_config(), 1)
+    path = tmp_path / "nan.mcap"
+    rec = Recorder.open(path, {"format": "interact-session/2"}, [], 0)
+    for tick in range(3):
+        s = world.state()
+        if tick == 2:
+            s = replace(s, r=np.array([[np.nan, 0.8, 0.0]]))
+        rec.add_row(state_channel.CHANNEL.topic, tick * 10_000_000,
+                    state_channel.rows(s, tick, tick * 0.01))
+    rec.close()
+    for argv in (["render", str(path), "--out", str(tmp_path / "x.mp4")],
+                 ["plot", str(path), "--out", str(tmp_path / "x.png")]):
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert "/characters/state at tick 2: r is not finite" in err, err

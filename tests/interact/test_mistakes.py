@@ -190,3 +190,19 @@ def test_a_force_log_cell_or_column_that_is_not_what_it_seems_is_refused(here, c
     (here / "log.csv").write_text(log)
     one_line_error(capsys, ["replay", "log.csv", "--as-fast-as-possible", "--headless"],
                    f"log.csv: {expected}")
+
+
+def test_replay_out_on_a_full_disk_keeps_the_previous_file_whole(here):
+    """``replay --out`` on a full disk left the CSV cut mid-line: now the session stops with
+    one line (exit 2) and the file that was there is untouched."""
+    (here / "log.csv").write_text("t,fx,fy,fz\n0,0,0,0\n0.5,0,0,-20\n0.6,0,0,0\n")
+    before = (here / "t.csv").read_bytes()
+    r = subprocess.run([sys.executable, "-m", "interact", "replay", "log.csv",
+                        "--as-fast-as-possible", "--headless", "--quiet", "--tail", "30",
+                        "--out", "t.csv"], cwd=here, capture_output=True, text=True,
+                       timeout=300, preexec_fn=_fill_disk_at(20_000))
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--out t.csv: cannot write: File too large" in lines[0]
+    assert (here / "t.csv").read_bytes() == before
+    assert sorted(p.name for p in here.iterdir()) == ["f.csv", "header.csv", "log.csv", "t.csv"]
