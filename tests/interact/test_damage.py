@@ -85,12 +85,19 @@ def test_a_bad_chunk_is_skipped_the_rest_read_and_its_time_range_said(recording,
     assert "fails its CRC" in got.damage[0] or "does not decompress" in got.damage[0]
     ((t0, t1),) = got.lost
     assert 0 < t0 < t1 < 2.0
-    state, ref = got.topic("/characters/state"), orig.topic("/characters/state")
-    assert 0 < len(ref) - len(state) < 20  # one chunk of ~50 ms lost, the rest intact
-    assert [m for m in ref if m in state] == state  # the rest intact, in order
-    # what was lost lies at the range said (consecutive chunks may overlap by a few ms of
-    # log time, so the range's ends are not a strict cut)
-    assert all(t0 - 0.05 <= m["t"] <= t1 + 0.05 for m in ref if m not in state)
+    # what is gone is one chunk's messages, of whichever channels it held (chunks close on
+    # the recorder's wall clock, so which those are varies), all at the range said
+    # (consecutive chunks may overlap by a few ms of log time, so its ends are not a strict
+    # cut); every other message is there, in order
+    log0 = next(m[0] - round(m[2]["t"] * 1e9) for m in orig.messages["/characters/state"])
+    missing = 0
+    for topic, msgs in orig.messages.items():
+        kept = got.messages.get(topic, [])
+        assert [m for m in msgs if m in kept] == kept, topic
+        gone = [(m[0] - log0) * 1e-9 for m in msgs if m not in kept]  # session time, s
+        assert all(t0 - 0.05 <= t <= t1 + 0.05 for t in gone), topic
+        missing += len(gone)
+    assert missing > 0
     # replay and export refuse it, naming the damage and the time lost ...
     for argv in (["replay", str(bad), "--as-fast-as-possible", "--headless", "--quiet"],
                  ["export", str(bad), "--csv", str(tmp_path / "csv")]):
