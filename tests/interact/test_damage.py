@@ -201,7 +201,7 @@ def test_a_recording_with_a_position_that_is_not_finite_is_refused_by_its_tick(t
         if tick == 2:
             s = replace(s, r=np.array([[np.nan, 0.8, 0.0]]))
         rec.add_row(state_channel.CHANNEL.topic, tick * 10_000_000,
-                    state_channel.rows(s, tick, tick * 0.01))
+                    state_channel.rows(s, tick, tick * 0.01, world.contacts()))
     rec.close()
     for argv in (["render", str(path), "--out", str(tmp_path / "x.mp4")],
                  ["plot", str(path), "--out", str(tmp_path / "x.png")]):
