@@ -48,12 +48,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 
 from common import rotations as quat
 from sim.config import SimConfig
+from sim.kernels import (
+    KIN_ALPHA,
+    KIN_EXC,
+    KIN_EZC,
+    KIN_FN,
+    KIN_HEADING,
+    KIN_OMEGA,
+    KIN_QUAT,
+    KIN_R,
+    KIN_ROT,
+    KIN_THETA,
+    KIN_THETA_DOT,
+    KIN_V,
+)
 from sim.state import (
     FALLEN,
     FALLING,
@@ -61,10 +74,6 @@ from sim.state import (
     STANDING_UP,
     UPRIGHT,
     WALK_AND_FALL,
-    heading_angle,
-    heading_frame,
-    heading_vector,
-    rigid_body_angles,
     tilt_angle,
     wrap_angle,
 )
@@ -104,46 +113,25 @@ def capture_gains(cfg: SimConfig) -> CaptureGains:
     )
 
 
-@dataclass
 class Kinematics:
-    """What the controller reads of each character this step (world frame). θ, θ̇ and the
-    heading frame are worked out when first asked for: most steps need only the heading."""
+    """What the controller reads of each character this step (world frame): views of the
+    world's physics reading ``buf`` (N, KIN_WIDTH), one row per character in the layout of
+    sim.kernels, filled after every physics step by numpy (the reference) or compiled."""
 
-    r: np.ndarray  # (N, 3)
-    v: np.ndarray  # (N, 3)
-    quat: np.ndarray  # (N, 4)
-    rot: np.ndarray  # (N, 3, 3)
-    omega: np.ndarray  # (N, 3)
-
-    @cached_property
-    def heading(self) -> np.ndarray:
-        """e_zc's horizontal components (N, 2): world (x, z)."""
-        return heading_vector(self.quat)
-
-    @cached_property
-    def _frame(self) -> tuple[np.ndarray, np.ndarray]:
-        return heading_frame(heading_angle(self.quat))
-
-    @property
-    def exc(self) -> np.ndarray:  # (N, 3)
-        return self._frame[0]
-
-    @property
-    def ezc(self) -> np.ndarray:  # (N, 3)
-        return self._frame[1]
-
-    @cached_property
-    def _angles(self) -> tuple[np.ndarray, np.ndarray]:
-        theta, theta_dot, _, _ = rigid_body_angles(self.rot, self.quat, self.omega)
-        return theta, theta_dot
-
-    @property
-    def theta(self) -> np.ndarray:  # (N, 3)
-        return self._angles[0]
-
-    @property
-    def theta_dot(self) -> np.ndarray:  # (N, 3)
-        return self._angles[1]
+    def __init__(self, buf: np.ndarray) -> None:
+        n = len(buf)
+        self.buf = buf
+        self.r = buf[:, KIN_R:KIN_R + 3]
+        self.v = buf[:, KIN_V:KIN_V + 3]
+        self.quat = buf[:, KIN_QUAT:KIN_QUAT + 4]
+        self.rot = buf[:, KIN_ROT:KIN_ROT + 9].reshape(n, 3, 3)
+        self.omega = buf[:, KIN_OMEGA:KIN_OMEGA + 3]
+        self.heading = buf[:, KIN_HEADING:KIN_HEADING + 2]  # e_zc's (x, z)
+        self.theta = buf[:, KIN_THETA:KIN_THETA + 3]
+        self.theta_dot = buf[:, KIN_THETA_DOT:KIN_THETA_DOT + 3]
+        self.exc = buf[:, KIN_EXC:KIN_EXC + 3]
+        self.ezc = buf[:, KIN_EZC:KIN_EZC + 3]
+        self.support = Support(buf[:, KIN_FN], buf[:, KIN_ALPHA:KIN_ALPHA + 3])
 
 
 @dataclass

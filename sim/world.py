@@ -4,6 +4,10 @@ One :meth:`World.step` is the paper's loop body: read each rigid body's state, l
 the controller decide, add external forces (held device forces and scheduled impacts), and
 advance MuJoCo by one step. Everything is vectorised over characters; the simulated clock is
 MuJoCo's, so identical inputs give identical trajectories.
+
+The law runs compiled (sim.kernels: two kernel calls around ``mj_step``); ``reference=True``
+runs the numpy law of sim/controller.py and sim/ai.py instead, the reference the kernels are
+tested against. Both keep the same state, so one's saved state restores into the other.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import mujoco
 import numpy as np
 
 from common.errors import UserError
+from sim import kernels
 from sim import model as _model
 from sim.ai import CharacterAI
 from sim.config import TABLES, SimConfig
@@ -25,7 +30,7 @@ from sim.contacts import Contacts, read_contacts
 from sim.controller import Controller, Kinematics, Support
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import ProxyBody, build_model
-from sim.state import UPRIGHT, CharacterState
+from sim.state import UPRIGHT, CharacterState, heading_vector, rigid_body_angles
 
 _CONDIM_FRICTIONLESS, _CONDIM_FRICTION = 1, 3
 # MuJoCo warnings whose ``lastinfo`` is the index of the DOF that went bad
@@ -36,7 +41,8 @@ _DOF_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQ
 _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
 # World attributes that are the world's structure or views into MuJoCo's data, not its state
 _STRUCTURE = frozenset(("cfg", "n", "model", "layout", "data", "_xpos", "_xquat", "_xmat",
-                        "_qvel", "_xfrc", "_warnings", "_geom_owner"))
+                        "_qvel", "_xfrc", "_warnings", "_geom_owner", "reference", "_params",
+                        "_kin_views"))
 LIVE_TABLES = ("controller", "ai", "impacts")
 """The config tables a running world takes over (:meth:`World.reconfigure`); the others
 (and ``[controller] enabled``) build the model or decide what exists: a new world."""
@@ -60,11 +66,13 @@ class WorldState:
 
 class World:
     def __init__(self, cfg: SimConfig, n_characters: int = 1,
-                 proxies: tuple[ProxyBody, ...] = ()) -> None:
+                 proxies: tuple[ProxyBody, ...] = (), *, reference: bool = False) -> None:
+        """``reference``: step with the numpy law instead of the compiled one (see above)."""
         if n_characters < 1:
             raise ValueError("a world needs at least one character")
         self.cfg = cfg
         self.n = n_characters
+        self.reference = reference
         # proxies: haptic proxy bodies after the objects, driven by sim.coupling
         self.model, self.layout = build_model(cfg, n_characters, proxies)
         self.data = mujoco.MjData(self.model)
@@ -94,12 +102,15 @@ class World:
         # Which character owns each geom (n: none), to sum the floor's contact forces.
         self._geom_owner = np.full(self.model.ngeom, n, dtype=np.int64)
         self._geom_owner[self.layout.char_geoms] = np.arange(n)[:, None]
+        # What the law reads, as the last physics step left it: the kinematics and the floor's
+        # support (f_N and α), one row per character in sim.kernels' layout (kept as state, so
+        # that a restored world reads exactly what it read then; MuJoCo's xpos after a step
+        # is that of the step's start, not what mj_forward would make of the restored qpos).
+        self._kbuf = np.zeros((n, kernels.KIN_WIDTH))
+        self._kin_views: Kinematics | None = None
+        self._params = self._kernel_params()
         mujoco.mj_forward(self.model, self.data)
-        self._check_warnings(0.0)
-        self._kin = self._read_kinematics()
-        # The floor's support as the last physics step left it: the controller's f_N and α
-        # (kept as state, so that a restored world reads exactly what it read then).
-        self._support = self.support()
+        self._read_physics(0.0)
         if self.controller is not None:
             self._set_friction(self.controller.state != UPRIGHT)
             self.controller.plant_feet(np.ones(n, dtype=bool), self._kin)
@@ -113,6 +124,25 @@ class World:
     @property
     def dt(self) -> float:
         return float(self.model.opt.timestep)
+
+    @property
+    def _kin(self) -> Kinematics:
+        """The physics reading as the numpy law reads it: views of ``_kbuf``."""
+        kin = self._kin_views
+        if kin is None or kin.buf is not self._kbuf:
+            kin = self._kin_views = Kinematics(self._kbuf)
+        return kin
+
+    @property
+    def _support(self) -> Support:
+        """f_N and α as the last physics step left them (views of ``_kbuf``)."""
+        return self._kin.support
+
+    def _kernel_params(self) -> np.ndarray | None:
+        """The compiled law's parameters (None: the numpy law steps this world)."""
+        if self.reference or self.controller is None:
+            return None
+        return kernels.params(self.cfg, self.controller)
 
     # -- inputs -------------------------------------------------------------------------
     def place(self, ids, position: np.ndarray, heading: np.ndarray) -> None:
@@ -130,8 +160,7 @@ class World:
                                          np.zeros_like(psi)])
         self._qvel[ids] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self._kin = self._read_kinematics()
-        self._support = self.support()
+        self._read_physics(self.time)
         if self.controller is not None:  # standing where it was put, on a foot under it
             placed = np.zeros(self.n, dtype=bool)
             placed[ids] = True
@@ -189,6 +218,7 @@ class World:
         for part in (self.controller, self.ai):  # the settings of now, the state of then
             if part is not None and part.cfg is not self.cfg:
                 _go_on_with(part, self.cfg)
+        self._params = self._kernel_params()
 
     def reconfigure(self, cfg: SimConfig) -> list[str]:
         """Go on with ``cfg``'s :data:`LIVE_TABLES` (the controller's gains anew, its state
@@ -199,12 +229,35 @@ class World:
         for part in (self.controller, self.ai):
             if part is not None:
                 _go_on_with(part, self.cfg)
+        self._params = self._kernel_params()
         return restart
 
     # -- stepping -----------------------------------------------------------------------
     def step(self) -> None:
         if self.failed is not None:
             raise UnstableSimulation(self.failed)
+        p = self._params
+        if p is None:
+            self._step_reference()
+            return
+        t = self.data.time
+        ctrl, ai, imp = self.controller, self.ai, self._impacts
+        code = kernels.control(
+            t, self._kbuf, p, ctrl.state, ctrl.state_since, ctrl.foot, ctrl.swing_end, ctrl.lost,
+            ctrl.cop, ctrl.stand_axis, ctrl.stand_angle, ctrl.stand_twist, ctrl.stand_pivot,
+            ai.behavior, ai.goal_position, ai.goal_heading, ai._any_position, ai._any_heading,
+            self.held_force, self.held_point, self.held_torque, imp.rows, imp.last_end,
+            self.applied_force, self.applied_point, self._xfrc)
+        ctrl._all_upright = bool(code & kernels.ALL_UPRIGHT)
+        if code & kernels.CHANGED:
+            self._set_friction(ctrl.state != UPRIGHT)
+        t0 = time.perf_counter_ns()
+        mujoco.mj_step(self.model, self.data)
+        self.mj_step_ns = time.perf_counter_ns() - t0
+        self._read_physics(t)
+
+    def _step_reference(self) -> None:
+        """:meth:`step` with the numpy law (and for worlds without a controller)."""
         t = self.time
         kin = self._kin
         force = np.zeros((self.n, 3))
@@ -222,11 +275,22 @@ class World:
         t0 = time.perf_counter_ns()
         mujoco.mj_step(self.model, self.data)
         self.mj_step_ns = time.perf_counter_ns() - t0
-        if np.count_nonzero(self._warnings):
+        self._read_physics(t)
+
+    def _read_physics(self, t: float) -> None:
+        """After MuJoCo moved: stop if it warned, then read what the law reads into
+        ``_kbuf`` (compiled, or with numpy for the reference)."""
+        if self.reference:
+            if np.count_nonzero(self._warnings):
+                self._check_warnings(t)
+            self._read_reference()
+            return
+        d, con = self.data, self.data.contact
+        if kernels.read_physics(self._xpos, self._xquat, self._xmat, self._qvel, con.geom,
+                                con.pos, con.efc_address, d.efc_force, self._geom_owner,
+                                self.layout.floor_geom, self.cfg.character.com_height,
+                                self._warnings, self._kbuf):
             self._check_warnings(t)
-        self._kin = self._read_kinematics()
-        if self.controller is not None:
-            self._support = self.support()
 
     def _check_warnings(self, t: float) -> None:
         """Raise :class:`UnstableSimulation` if MuJoCo warned: naming the time, the body
@@ -288,7 +352,9 @@ class World:
                 fid = imp.ids[fresh]
                 imp.force_world[fresh] = fc[:, :1] * kin.exc[fid] + fc[:, 2:] * kin.ezc[fid]
             f = imp.force_world[active]
-            p = kin.r[ids] + np.einsum("kij,kj->ki", kin.rot[ids], imp.point_local[active])
+            rot, pl = kin.rot[ids], imp.point_local[active]
+            p = kin.r[ids] + (rot[:, :, 0] * pl[:, 0:1] + rot[:, :, 1] * pl[:, 1:2]
+                              + rot[:, :, 2] * pl[:, 2:3])
             np.add.at(ext_f, ids, f)
             np.add.at(torque, ids, np.cross(p - kin.r[ids], f))
             ext_p[ids] = p
@@ -332,15 +398,24 @@ class World:
         self.model.geom_condim[geoms[~on].ravel()] = _CONDIM_FRICTIONLESS
         self._friction_on = on.copy()
 
-    def _read_kinematics(self) -> Kinematics:
-        rot = self._xmat.copy()
-        omega = np.matmul(rot, self._qvel[:, 3:, None])[:, :, 0]
-        return Kinematics(r=self._xpos.copy(), v=self._qvel[:, :3].copy(),
-                          quat=self._xquat.copy(), rot=rot, omega=omega)
+    def _read_reference(self) -> None:
+        """The numpy reading of the physics into ``_kbuf`` (what kernels.read_physics
+        computes; ω = R ω_body written out, in the kernel's order of the sums)."""
+        kin = self._kin
+        kin.r[:], kin.v[:], kin.quat[:], kin.rot[:] = (self._xpos, self._qvel[:, :3],
+                                                        self._xquat, self._xmat)
+        rot, w = kin.rot, self._qvel[:, 3:]
+        kin.omega[:] = (rot[:, :, 0] * w[:, 0:1] + rot[:, :, 1] * w[:, 1:2]
+                        + rot[:, :, 2] * w[:, 2:3])
+        kin.heading[:] = heading_vector(kin.quat)
+        kin.theta[:], kin.theta_dot[:], kin.exc[:], kin.ezc[:] = rigid_body_angles(
+            kin.rot, kin.quat, kin.omega)
+        support = self.support(kin)
+        kin.support.normal[:], kin.support.point[:] = support.normal, support.point
 
     # -- outputs ------------------------------------------------------------------------
     def state(self) -> CharacterState:
-        kin = self._kin
+        kin = Kinematics(self._kbuf.copy())
         n = self.n
         ctrl_state = (
             self.controller.state.copy() if self.controller is not None
@@ -414,30 +489,51 @@ def _same(a: Any, b: Any) -> bool:
 
 
 class _ImpactTable:
-    """Scheduled impacts as arrays, so that finding the active ones is one vector test."""
+    """Scheduled impacts as one array, a row each (sim.kernels' IMP_* columns), so that
+    finding the active ones is one vector test and the compiled law reads them in one go."""
 
     def __init__(self) -> None:
-        self.start = np.zeros(0)
-        self.end = np.zeros(0)
-        self.ids = np.zeros(0, dtype=np.int64)
-        self.point_local = np.zeros((0, 3))  # S_r
-        self.force_c = np.zeros((0, 3))  # S_c at the start
-        self.force_world = np.zeros((0, 3))  # NaN until the impact starts
-        self._last_end = -np.inf
+        self.rows = np.zeros((0, kernels.IMP_WIDTH))
+        self.last_end = -np.inf
 
     def add(self, impact: Impact, point_local: np.ndarray, force_c: np.ndarray) -> None:
-        self.start = np.append(self.start, impact.at)
-        self.end = np.append(self.end, impact.at + impact.duration)
-        self.ids = np.append(self.ids, impact.id)
-        self.point_local = np.vstack([self.point_local, point_local])
-        self.force_c = np.vstack([self.force_c, force_c])
-        self.force_world = np.vstack([self.force_world, np.full(3, np.nan)])
-        self._last_end = float(self.end.max())
+        row = np.full(kernels.IMP_WIDTH, np.nan)  # the world force: NaN until it starts
+        row[kernels.IMP_START] = impact.at
+        row[kernels.IMP_END] = impact.at + impact.duration
+        row[kernels.IMP_ID] = impact.id
+        row[kernels.IMP_POINT:kernels.IMP_POINT + 3] = point_local  # S_r
+        row[kernels.IMP_FORCE_C:kernels.IMP_FORCE_C + 3] = force_c  # S_c at the start
+        self.rows = np.vstack([self.rows, row])
+        self.last_end = float(self.end.max())
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_START]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_END]
+
+    @property
+    def ids(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_ID].astype(np.int64)
+
+    @property
+    def point_local(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_POINT:kernels.IMP_POINT + 3]
+
+    @property
+    def force_c(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_FORCE_C:kernels.IMP_FORCE_C + 3]
+
+    @property
+    def force_world(self) -> np.ndarray:
+        return self.rows[:, kernels.IMP_FORCE_W:kernels.IMP_FORCE_W + 3]
 
     def active(self, t: float, dt: float) -> np.ndarray | None:
         """Indices of the impacts acting during the step that starts at ``t``, or None.
         A step acts over [t, t + dt); an impact covers the steps whose midpoint it covers."""
-        if t >= self._last_end:
+        if t >= self.last_end:
             return None
         mid = t + 0.5 * dt
         idx = np.flatnonzero((self.start <= mid) & (mid < self.end))

@@ -1,5 +1,5 @@
 """Fixtures for every test package: an X display for glfw windows (the renderer's window,
-the live session's window)."""
+the live session's window); and the world's compiled kernels, built before the first test."""
 
 from __future__ import annotations
 
@@ -8,6 +8,16 @@ import shutil
 import subprocess
 
 import pytest
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile sim.kernels into numba's disk cache once, before any test: on a fresh checkout
+    (CI) a test that starts ``interact`` in a child process then loads them in a fraction of
+    a second instead of compiling them (seconds) inside its own time limits."""
+    from sim.config import load_sim_config
+    from sim.world import World
+
+    World(load_sim_config()).step()
 
 
 @pytest.fixture(scope="session")

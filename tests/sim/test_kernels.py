@@ -1,0 +1,116 @@
+"""The compiled law (sim.kernels) against the numpy law it ports (``World(reference=True)``):
+step by step on the Figure 9 grid's pushes, through stepping, falling, lying and standing up,
+with a walking goal, a heading goal, held device forces and torques."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from sim import controller, kernels, state
+from sim.config import load_sim_config
+from sim.world import World
+from tests.sim.conftest import isolated, push
+
+CFG = isolated(load_sim_config())
+FIG9 = tuple(itertools.product((0.0, 0.5, 1.0), (-45.0, 0.0, 45.0), (-45.0, 0.0, 45.0)))
+LAW = ("state", "state_since", "foot", "swing_end", "lost", "cop", "stand_axis",
+       "stand_angle", "stand_twist", "stand_pivot")
+
+
+def _worlds() -> tuple[World, World]:
+    """The reference and the compiled world, alike: every Figure 9 condition weak and strong,
+    then a character walking to a goal, one turning to a heading, one held by a device."""
+    impacts = [push(CFG.impacts.magnitude(s), h=h, pos=p, dir=d)
+               for s in ("weak", "strong") for h, p, d in FIG9]
+    n = len(impacts) + 3
+    worlds = (World(CFG, n, reference=True), World(CFG, n))
+    for w in worlds:
+        for i, imp in enumerate(impacts):
+            w.schedule_impact(replace(imp, id=i))
+        w.schedule_impact(replace(impacts[-1], id=n - 3, at=1.5))  # the walker, pushed too
+        w.ai.set_goal([n - 3], position=w.state().r[n - 3] + [1.0, 0.0, -0.5])
+        w.ai.set_goal([n - 2], heading=np.radians(60.0))
+    return worlds
+
+
+def _hold(world: World, k: int) -> None:
+    """A device's push on the last character: on and off, force at a point and a couple."""
+    i = [world.n - 1]
+    if k % 1500 == 500:
+        world.set_external_force(i, np.array([[60.0, 0.0, 90.0]]),
+                                 world.state().r[i] + [0.1, 0.5, 0.0])
+        world.set_external_torque(i, np.array([[0.0, 15.0, 0.0]]))
+    elif k % 1500 == 700:
+        world.clear_external_forces()
+
+
+def test_the_compiled_law_is_the_numpy_law_step_by_step():
+    """From the same state, a step of each gives the same wrench, controller, AI and
+    reading of the physics: to the bit wherever only + - * / and sqrt enter, within 1e-12
+    where numpy's SIMD arcsin, arctan2 or hypot and the C library's differ in the last bit
+    (θ, θ̇ and the heading frame; the wrench while standing up, through quat.log). Where
+    anything differs the compiled world goes on from the reference's state, so that no
+    difference is carried into the next step."""
+    ref, fast = _worlds()
+    seen = set()
+    exact = 0
+    steps = 5000
+    for k in range(steps):
+        _hold(ref, k)
+        _hold(fast, k)
+        ref.step()
+        fast.step()
+        for name in LAW:
+            a, b = getattr(ref.controller, name), getattr(fast.controller, name)
+            if a.dtype.kind in "ib":
+                np.testing.assert_array_equal(a, b, err_msg=f"{name}, step {k}")
+            else:
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12,
+                                           err_msg=f"{name}, step {k}")
+        np.testing.assert_array_equal(ref.ai.behavior, fast.ai.behavior)
+        np.testing.assert_allclose(fast.data.xfrc_applied, ref.data.xfrc_applied, rtol=1e-12,
+                                   atol=1e-9, err_msg=f"the wrench, step {k}")
+        np.testing.assert_allclose(fast._kbuf, ref._kbuf, rtol=1e-12, atol=1e-12,
+                                   err_msg=f"the reading, step {k}")
+        for name in ("applied_force", "applied_point"):
+            np.testing.assert_array_equal(getattr(ref, name), getattr(fast, name))
+        seen.update(ref.controller.state.tolist())
+        exact += np.array_equal(fast.data.xfrc_applied, ref.data.xfrc_applied)
+        if not (np.array_equal(fast._kbuf, ref._kbuf) and all(
+                np.array_equal(getattr(ref.controller, m), getattr(fast.controller, m))
+                for m in LAW)):
+            fast.restore_state(ref.save_state())
+    assert seen == {state.UPRIGHT, state.FALLING, state.FALLEN, state.STANDING_UP}
+    assert ref.ai.behavior.tolist() == fast.ai.behavior.tolist()
+    assert exact > 0.9 * steps  # the wrench to the bit (on this grid: 97 %)
+
+
+def test_the_kernels_constants_are_the_numpy_laws():
+    """sim.kernels keeps its own copies (numba freezes what it reads as constants, and its
+    disk cache only knows its own file's edits): they must be those of sim.state and
+    sim.controller."""
+    assert (kernels.UPRIGHT, kernels.FALLING, kernels.FALLEN, kernels.STANDING_UP) == \
+        (state.UPRIGHT, state.FALLING, state.FALLEN, state.STANDING_UP)
+    assert (kernels.WALK_AND_FALL, kernels.STAND_UP) == (state.WALK_AND_FALL, state.STAND_UP)
+    assert kernels._EDGE == controller._EDGE
+
+
+@pytest.mark.parametrize("name", ["reference", "compiled"])
+def test_either_law_restores_the_others_state(name):
+    """One state for both: a compiled world goes on from a reference world's saved state
+    (and back) as the world it came from would."""
+    src, dst = _worlds() if name == "reference" else _worlds()[::-1]
+    for k in range(700):
+        _hold(src, k)
+        src.step()
+    saved = src.save_state()
+    dst.restore_state(saved)
+    for _ in range(50):
+        src.step()
+        dst.step()
+    np.testing.assert_allclose(dst._kbuf, src._kbuf, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(dst.controller.state, src.controller.state)
