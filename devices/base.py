@@ -289,6 +289,15 @@ class Device:
         self.opened_ns = 0  # clock time when open() began: t = 0 for printed samples
 
     # ----------------------------------------------------------------- driver hooks
+    def _device_index(self, target: str) -> int:
+        """The index in a URL like ``falcon://1`` (empty: the first device)."""
+        text = target.strip("/") or "0"
+        try:
+            return int(text)
+        except ValueError:
+            raise DeviceOptionError(f"{self.url}: {text!r} is not a device index "
+                                    f"({self.scheme}://0, {self.scheme}://1, ...)") from None
+
     def _connect(self) -> None:
         raise NotImplementedError
 

@@ -42,8 +42,10 @@ class Damage:
     offset: int  # byte offset in the file
     what: str  # one line: what is wrong there
     chunk: bool  # a chunk of messages was lost (else: records outside chunks)
-    after_ns: int | None = None  # log time of the last good message before it
-    before_ns: int | None = None  # log time of the first good message after it
+    # the log time range lost: the chunk's first and last message, from the file's summary,
+    # or (no intact summary) the last good message before it and the first good one after
+    after_ns: int | None = None
+    before_ns: int | None = None
     end_offset: int | None = None  # unreadable structure: where intact records resume
 
 
@@ -78,6 +80,7 @@ def _records(f: BinaryIO, size: int, report: ScanReport) -> Iterator[Any]:
     crc_ok = True  # the running data-section CRC covers every byte so far
     index = _chunk_index(f, size)  # the summary's chunks (offset, first, last log time)
     offsets = [c[0] for c in index]
+    times = {offset: (first, last) for offset, first, last in index}
     read_ok: set[int] = set()  # offsets of the chunks whose records were used
     pos = 8
     pending: list[Damage] = []  # damage still waiting for the next good message's time
@@ -121,8 +124,11 @@ def _records(f: BinaryIO, size: int, report: ScanReport) -> Iterator[Any]:
             if why:
                 d = Damage(start, f"the chunk at byte {start} {why}", chunk=True,
                            after_ns=report.last_ns)
+                if start in times:  # its own first and last log time, from the summary
+                    d.after_ns, d.before_ns = times[start]
+                else:  # no intact summary: the good messages around it bound the loss
+                    pending.append(d)
                 report.damage.append(d)
-                pending.append(d)
                 continue
             read_ok.add(start)
             for rec in records:

@@ -111,12 +111,7 @@ class FalconDevice(Device):
 
     def __init__(self, target: str = "", **kw: Any) -> None:
         super().__init__(target, **kw)
-        text = target.strip("/") or "0"
-        try:
-            self.index = int(text)
-        except ValueError:
-            raise DeviceOptionError(f"{self.url}: {text!r} is not a device index (falcon://0, "
-                                    "falcon://1, ...)") from None
+        self.index = self._device_index(target)
         o = self.options
         if o["leds"] not in ("auto", "none"):
             try:

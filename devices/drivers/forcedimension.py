@@ -29,7 +29,7 @@ import numpy as np
 
 from devices import vendor
 from devices.base import Device, DeviceSpec, Option, UsbId
-from devices.errors import DeviceNotFound, DeviceOptionError, Disconnected, HandshakeError
+from devices.errors import DeviceNotFound, Disconnected, HandshakeError
 from devices.samples import Sample
 
 # the SDK's DeviceType ids -> (name, nominal continuous force N, stiffness N/m, workspace
@@ -62,12 +62,7 @@ class ForceDimensionDevice(Device):
 
     def __init__(self, target: str = "", **kw: Any) -> None:
         super().__init__(target, **kw)
-        text = target.strip("/") or "0"
-        try:
-            self.index = int(text)
-        except ValueError:
-            raise DeviceOptionError(f"{self.url}: {text!r} is not a device index "
-                                    "(forcedimension://0, forcedimension://1, ...)") from None
+        self.index = self._device_index(target)
         self.emulator: Any = None
         if self.options["emulate"]:
             from devices.emulators.forcedimension import FakeForceDimension

@@ -58,6 +58,10 @@ def test_option_errors_are_one_line():
         devices.create("nosuch://x")
     with pytest.raises(devices.DeviceOptionError, match="unknown mock 'triangle'"):
         devices.create("mock://triangle")
+    for scheme in ("falcon", "forcedimension"):
+        with pytest.raises(devices.DeviceOptionError,
+                           match=rf"'first' is not a device index \({scheme}://0, "):
+            devices.create(f"{scheme}://first")
 
 
 def test_third_party_driver_found_by_entry_point(tmp_path, monkeypatch):

@@ -86,16 +86,17 @@ def test_a_bad_chunk_is_skipped_the_rest_read_and_its_time_range_said(recording,
     ((t0, t1),) = got.lost
     assert 0 < t0 < t1 < 2.0
     # what is gone is one chunk's messages, of whichever channels it held (chunks close on
-    # the recorder's wall clock, so which those are varies), all at the range said
-    # (consecutive chunks may overlap by a few ms of log time, so its ends are not a strict
-    # cut); every other message is there, in order
+    # the recorder's wall clock, so which those are varies), all within the range said (the
+    # chunk's own first and last log time, from the file's summary: consecutive chunks
+    # overlap in log time, so the good messages around it would not bound it); every other
+    # message is there, in order
     log0 = next(m[0] - round(m[2]["t"] * 1e9) for m in orig.messages["/characters/state"])
     missing = 0
     for topic, msgs in orig.messages.items():
         kept = got.messages.get(topic, [])
         assert [m for m in msgs if m in kept] == kept, topic
         gone = [(m[0] - log0) * 1e-9 for m in msgs if m not in kept]  # session time, s
-        assert all(t0 - 0.05 <= t <= t1 + 0.05 for t in gone), topic
+        assert all(t0 - 1e-6 <= t <= t1 + 1e-6 for t in gone), (topic, min(gone), max(gone))
         missing += len(gone)
     assert missing > 0
     # replay and export refuse it, naming the damage and the time lost ...
