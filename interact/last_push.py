@@ -20,8 +20,6 @@ part of a push.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from interact.router import Applied
@@ -30,19 +28,40 @@ from sim.world import World, WorldState
 MAX_PUSH_S = 10.0  # s of wrenches kept: a sensor that never reads zero is not one long push
 
 
-@dataclass(frozen=True)
-class _Wrench:
-    """One tick of a push: the characters pushed and their force, point and couple."""
+class _Tape:
+    """The wrenches of a push, one per tick: each character's force, point and couple and
+    whether it was pushed, in blocks of preallocated arrays. A tick appends three row
+    copies (no object per tick for the collector to scan), and a new push lets go of a few
+    blocks, not of ten seconds of small arrays (a stall of milliseconds in the tick)."""
 
-    ids: np.ndarray
-    force: np.ndarray
-    point: np.ndarray
-    torque: np.ndarray
+    BLOCK = 1000  # ticks per block
 
-    @classmethod
-    def of(cls, a: Applied) -> _Wrench:
-        ids = np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1))
-        return cls(ids, a.force[ids].copy(), a.point[ids].copy(), a.torque[ids].copy())
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []  # (B, 3, n, 3), (B, n) bool
+        self._len = 0
+
+    def __len__(self) -> int:
+        return self._len
+
+    def append(self, a: Applied) -> None:
+        j, k = divmod(self._len, self.BLOCK)
+        if k == 0 and j == len(self._blocks):
+            self._blocks.append((np.empty((self.BLOCK, 3, self.n, 3)),
+                                 np.empty((self.BLOCK, self.n), bool)))
+        wrench, pushed = self._blocks[j]
+        w = wrench[k]
+        w[0], w[1], w[2] = a.force, a.point, a.torque
+        np.logical_or(a.force.any(axis=1), a.torque.any(axis=1), out=pushed[k])
+        self._len += 1
+
+    def __getitem__(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Tick ``i`` of the push: the characters pushed and their force, point and couple."""
+        j, k = divmod(i, self.BLOCK)
+        wrench, pushed = self._blocks[j]
+        ids = np.flatnonzero(pushed[k])
+        w = wrench[k][:, ids]
+        return ids, w[0], w[1], w[2]
 
 
 class LastPush:
@@ -56,7 +75,7 @@ class LastPush:
         self.max_ticks = max(1, round(MAX_PUSH_S / dt))
         self.saved: WorldState | None = None
         self.t0 = 0.0  # simulated time the push began
-        self.wrenches: list[_Wrench] = []
+        self.wrenches = _Tape(n_characters)
         self.pushes = 0  # pushes begun
         self.replays = 0  # replays started
         self.replaying = False  # the world shows a replay (until the next push begins)
@@ -76,12 +95,12 @@ class LastPush:
             self.replaying = False
             self.saved = world.save_state()
             self.t0 = world.time
-            self.wrenches = []
+            self.wrenches = _Tape(self.n)
             self._capturing = True
             self.pushes += 1
         if self._capturing:
             if live and len(self.wrenches) < self.max_ticks:
-                self.wrenches.append(_Wrench.of(applied))
+                self.wrenches.append(applied)
             else:
                 self._capturing = False
         if self._next is None:
@@ -91,12 +110,12 @@ class LastPush:
             if not live:
                 world.clear_external_forces()
             return applied
-        w = self.wrenches[self._next]
+        ids, force, point, torque = self.wrenches[self._next]
         self._next += 1
         world.clear_external_forces()
-        world.set_external_force(w.ids, w.force, w.point)
-        world.set_external_torque(w.ids, w.torque)
-        return self._applied(w)
+        world.set_external_force(ids, force, point)
+        world.set_external_torque(ids, torque)
+        return self._applied(ids, force, point, torque)
 
     def replay(self, world: World) -> bool:
         """Put ``world`` back to just before the last push began and replay it from the
@@ -110,11 +129,12 @@ class LastPush:
         self.replays += 1
         return True
 
-    def _applied(self, w: _Wrench) -> Applied:
+    def _applied(self, ids: np.ndarray, f: np.ndarray, p: np.ndarray,
+                 tq: np.ndarray) -> Applied:
         """What a replayed tick applies, as the router reports it: no route acts."""
         r, n = self.n_routes, self.n
         force, point, torque = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
-        force[w.ids], point[w.ids], torque[w.ids] = w.force, w.point, w.torque
+        force[ids], point[ids], torque[ids] = f, p, tq
         return Applied(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
                        route_active=np.zeros(r, bool), route_character=np.zeros(r, np.int64),
                        force=force, point=point, torque=torque, dt=self.dt)

@@ -14,6 +14,9 @@ is further behind than that, the excess ticks are dropped: the schedule jumps fo
 simulation skips that time (it runs slower than the wall clock), and the drop is counted and
 reported as an ``overrun`` event. Lateness (start − due) is measured for every tick that
 runs, catch-up ticks included.
+
+Python's cyclic garbage collector does not run inside a tick: the loop runs it in its
+slack, before the pacer sleeps (:class:`Collector`).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import gc
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +35,8 @@ PR_SET_TIMERSLACK = 29
 DEFAULT_SPIN_US = 200.0
 DEFAULT_MAX_CATCHUP = 10
 SWITCH_INTERVAL_S = 5e-4
+IDLE_SLACK_NS = 400_000  # slack before the spin that a collection may use (one takes < 0.2 ms)
+OVERDUE = 16  # a collection this many thresholds late runs even without the slack
 RING = 1 << 17  # ticks of lateness/period kept for percentiles (131 s at 1 kHz)
 
 
@@ -77,6 +83,49 @@ class Realtime:
             self._old_policy = None
         sys.setswitchinterval(self._old_switch)
         gc.unfreeze()
+
+
+class Collector:
+    """Python's cyclic garbage collector, run by the loop in its slack (:meth:`Pacer.wait`,
+    before it sleeps) instead of wherever an allocation trips it, in the middle of a tick.
+
+    Left to itself the collector stopped ticks for 0.6–1.2 ms twice a second (its middle
+    generation) and for 18 ms now and then (the oldest, scanning the world, MuJoCo's wrappers
+    and numba's dispatchers built after :class:`Realtime` froze what existed). In the ``with``
+    block: what exists is collected once and frozen (never scanned again), automatic
+    collection is off, and :meth:`collect` runs the generation whose count is due, by
+    the collector's own thresholds: the same collections, at a time the loop chooses.
+    """
+
+    def __init__(self) -> None:
+        self.collections = [0, 0, 0]  # per generation, while in the block
+        self._was_enabled = True
+
+    def __enter__(self) -> Collector:
+        self._was_enabled = gc.isenabled()
+        gc.collect()
+        gc.freeze()
+        gc.disable()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._was_enabled:
+            gc.enable()
+
+    def collect(self, slack_ns: int) -> None:
+        """Collect the oldest generation that is due (if the youngest is), as the automatic
+        collector would have on its next allocation: when ``slack_ns`` (time left before the
+        pacer's spin) leaves room for it, or when it is long overdue (a loop that never has
+        the slack still frees its cycles)."""
+        counts, limits = gc.get_count(), gc.get_threshold()
+        if counts[0] < limits[0] or (slack_ns < IDLE_SLACK_NS
+                                     and counts[0] < OVERDUE * limits[0]):
+            return
+        gen = 0
+        if counts[1] >= limits[1]:
+            gen = 2 if counts[2] >= limits[2] else 1
+        gc.collect(gen)
+        self.collections[gen] += 1
 
 
 @dataclass
@@ -202,11 +251,16 @@ class Pacer:
         self.next_ns = time.perf_counter_ns() if now_ns is None else now_ns
         return self.next_ns
 
-    def wait(self) -> TickTime:
-        """Block until the next tick is due; apply the overrun policy; schedule the next."""
+    def wait(self, idle: Callable[[int], None] | None = None) -> TickTime:
+        """Block until the next tick is due; apply the overrun policy; schedule the next.
+        ``idle`` (the loop's deferred work, :meth:`Collector.collect`) is called first with
+        the time left before the spin."""
         clock = time.perf_counter_ns
         due = self.next_ns
         now = clock()
+        if idle is not None:
+            idle(due - now - self.spin_ns)
+            now = clock()
         if due - now > self.spin_ns:
             time.sleep((due - now - self.spin_ns) * 1e-9)
             now = clock()

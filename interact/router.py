@@ -42,6 +42,7 @@ import numpy as np
 from common.configfile import parse_bool
 from common.errors import ConfigError
 from sim.config import CharacterConfig
+from sim.controller import Kinematics
 from sim.impacts import Impact, impact_geometry, surface_point
 from sim.state import CharacterState, heading_angle, heading_frame
 
@@ -268,12 +269,18 @@ class Router:
         self._geometry: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
-        self._ids = np.arange(n_characters)
 
     @property
     def active(self) -> np.ndarray:
         """(R,) whether each route holds a sample."""
         return np.array([h is not None for h in self.held], bool)
+
+    def start(self, t0_ns: int) -> None:
+        """The loop's clock starts at ``t0_ns`` (on the samples' clock): the first step
+        integrates up to ``t0_ns + dt``, however long before it a device began to deliver
+        (live stamps are absolute, a replay's relative to the start: both agree)."""
+        self._tau = [t0_ns] * len(self.routes)
+        self._step_end = [t0_ns] * len(self.routes)
 
     def world_replaced(self) -> None:
         """The world was rebuilt (a reset): none of the forces handed to the old one are in
@@ -393,9 +400,10 @@ class Router:
         return self._geometry[key]
 
     # -- output ---------------------------------------------------------------------------
-    def apply(self, world: Any, state: CharacterState) -> Applied | None:
+    def apply(self, world: Any, state: CharacterState | Kinematics) -> Applied | None:
         """Hand this step its forces (each route's impulse / dt) on ``world``; None when
-        nothing acts (and nothing did)."""
+        nothing acts (and nothing did). ``state``: where the characters are (their ``r``,
+        ``rot`` and ``quat``; the loop passes ``world.kinematics``)."""
         pieces: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
         dt_ns = self.dt_ns
         for i, acc in enumerate(self._acc):
@@ -425,7 +433,7 @@ class Router:
         return self._load(world, state, pieces)
 
     def _world_piece(self, i: int, h: _Held, f: np.ndarray, t0: np.ndarray,
-                     state: CharacterState) -> tuple | None:
+                     state: CharacterState | Kinematics) -> tuple | None:
         """(route, character, force, point, torque) in the world, or None (not finite,
         or nothing acting)."""
         if not (np.count_nonzero(f) or (self.use_torque[i] and np.count_nonzero(t0))):
@@ -458,7 +466,8 @@ class Router:
             return None
         return i, ci, f, p, tq
 
-    def _load(self, world: Any, state: CharacterState, pieces: list[tuple]) -> Applied:
+    def _load(self, world: Any, state: CharacterState | Kinematics,
+              pieces: list[tuple]) -> Applied:
         """Sum the pieces per route (for the record) and per character (for the world): the
         resultant at one point, and the couple that keeps the torque about the centre of
         mass exact when pieces act at different points."""
@@ -500,9 +509,7 @@ class Router:
               force: np.ndarray, point: np.ndarray, torque: np.ndarray) -> Applied:
         """Hand the world every character's force, point and couple (all of them: what
         acted before and not now is replaced by zero)."""
-        ids = self._ids
-        world.set_external_force(ids, force, point)
-        world.set_external_torque(ids, torque)
+        world.hold_wrench(force, point, torque)
         self._world_loaded = True
         return Applied(route_force=route_f, route_point=route_p, route_active=ok,
                        route_character=self.char.copy(), force=force, point=point,

@@ -46,7 +46,7 @@ from interact import __version__, channels
 from interact.haptics import HapticLink
 from interact.last_push import LastPush
 from interact.live_config import command_text, read_config_text
-from interact.loop import LoopStats, Pacer, Realtime
+from interact.loop import Collector, LoopStats, Pacer, Realtime
 from interact.rate import advice, cost_of
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Router
@@ -177,6 +177,7 @@ class Session:
         self.scheduling = "none"
         if self.realtime is not None:  # before the devices: their threads inherit it
             self.scheduling = self.realtime.__enter__().got
+        World.load_kernels(self.cfg)
         try:  # a refused route or world closes what was opened (a handle gets zero force)
             self._open_devices()
             self._setup_coupling()
@@ -355,9 +356,14 @@ class Session:
         self._pacer = pacer
         state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
         self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
+        collector = Collector() if pacer is not None else None  # a paced loop's own GC
+        if collector is not None:
+            collector.__enter__()
+        idle = collector.collect if collector is not None else None
         wall0 = time.perf_counter_ns()
         if live:
             self.t0_ns = wall0
+        self.router.start(self.t0_ns)
         if pacer is not None:
             pacer.start(wall0)
         if self.recorder is not None:
@@ -377,7 +383,7 @@ class Session:
                     self.stop_reason = self.stop_reason or "end"
                     break
                 if pacer is not None:
-                    tt = pacer.wait()
+                    tt = pacer.wait(idle)
                     self.stats.record(tt)
                     now = tt.start_ns
                     if tt.dropped:
@@ -414,6 +420,8 @@ class Session:
                                        self.world.mj_step_ns if not self.paused else 0)
         finally:
             wall_s = (time.perf_counter_ns() - wall0) / 1e9
+            if collector is not None:
+                collector.__exit__()
             result = self._finish(wall_s, error)
         return result
 
@@ -480,7 +488,7 @@ class Session:
         t_loop = t_loop_ns * 1e-9
         rec = self.recorder
         world = self.world
-        applied = self.last_push.step(world, self.router.apply(world, world.state()))
+        applied = self.last_push.step(world, self.router.apply(world, world.kinematics))
         haptics = self.haptics
         forces = haptics.apply() if haptics is not None else None
         world.step()

@@ -22,8 +22,22 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numba
 import numpy as np
 from numba import njit
+
+
+def compile_for(kernel: Any, args: tuple, strided: tuple[int, ...] = ()) -> None:
+    """Compile ``kernel`` for the types of ``args`` (or load it from the disk cache) without
+    calling it, and for the same with the arrays at ``strided`` strided (a view whose layout
+    numba types by its length: contiguous at 0 or 1 rows). A world does so when it is built,
+    so that no step (no live tick) waits for the compiler (seconds) or the cache (ms)."""
+    types = [numba.typeof(a) for a in args]
+    kernel.compile(tuple(types))
+    if strided:
+        kernel.compile(tuple(t.copy(layout="A") if i in strided else t
+                             for i, t in enumerate(types)))
+
 
 # -- the physics reading: one row per character, refreshed after every physics step ----------------
 # (sim.controller.Kinematics and Support are views of it)

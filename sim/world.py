@@ -110,10 +110,23 @@ class World:
         self._kin_views: Kinematics | None = None
         self._params = self._kernel_params()
         mujoco.mj_forward(self.model, self.data)
+        if not self.reference:  # the kernels a step calls, compiled (or loaded from the
+            # disk cache) now, without running them: never in a step (a live tick)
+            kernels.compile_for(kernels.read_physics, self._physics_args(), strided=(4, 5, 6))
+            if self._params is not None:
+                kernels.compile_for(kernels.control, self._control_args(0.0))
         self._read_physics(0.0)
         if self.controller is not None:
             self._set_friction(self.controller.state != UPRIGHT)
             self.controller.plant_feet(np.ones(n, dtype=bool), self._kin)
+
+    @classmethod
+    def load_kernels(cls, cfg: SimConfig) -> None:
+        """Compile (or load from numba's disk cache) what a world of ``cfg`` steps with, now:
+        the first world of a process takes ~0.5 s to load them, later ones milliseconds. A
+        session does this before it opens its devices, so that they do not deliver for that
+        long before its first tick."""
+        cls(cfg, 1)
 
     @property
     def time(self) -> float:
@@ -132,6 +145,13 @@ class World:
         if kin is None or kin.buf is not self._kbuf:
             kin = self._kin_views = Kinematics(self._kbuf)
         return kin
+
+    @property
+    def kinematics(self) -> Kinematics:
+        """The characters as the last step left them (r, rot, quat, v, omega, θ, θ̇ per
+        character), as views, valid until the next step: what a reader needs every tick
+        without :meth:`state`'s copies."""
+        return self._kin
 
     @property
     def _support(self) -> Support:
@@ -192,6 +212,16 @@ class World:
             raise ValueError("external torque is not finite")
         self.held_torque[ids] = torque
 
+    def hold_wrench(self, force: np.ndarray, point: np.ndarray, torque: np.ndarray) -> None:
+        """Hold every character's force (N, 3) at world ``point`` (N, 3) and couple (N, 3)
+        until changed: :meth:`set_external_force` and :meth:`set_external_torque` for all
+        characters in one call, the router's every tick."""
+        if not math.isfinite(float(force.sum() + point.sum() + torque.sum())):
+            raise ValueError("external force, point or torque is not finite")
+        self.held_force[:] = force
+        self.held_point[:] = point
+        self.held_torque[:] = torque
+
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0
         self.held_torque[:] = 0.0
@@ -241,13 +271,8 @@ class World:
             self._step_reference()
             return
         t = self.data.time
-        ctrl, ai, imp = self.controller, self.ai, self._impacts
-        code = kernels.control(
-            t, self._kbuf, p, ctrl.state, ctrl.state_since, ctrl.foot, ctrl.swing_end, ctrl.lost,
-            ctrl.cop, ctrl.stand_axis, ctrl.stand_angle, ctrl.stand_twist, ctrl.stand_pivot,
-            ai.behavior, ai.goal_position, ai.goal_heading, ai._any_position, ai._any_heading,
-            self.held_force, self.held_point, self.held_torque, imp.rows, imp.last_end,
-            self.applied_force, self.applied_point, self._xfrc)
+        ctrl = self.controller
+        code = kernels.control(*self._control_args(t))
         ctrl._all_upright = bool(code & kernels.ALL_UPRIGHT)
         if code & kernels.CHANGED:
             self._set_friction(ctrl.state != UPRIGHT)
@@ -255,6 +280,16 @@ class World:
         mujoco.mj_step(self.model, self.data)
         self.mj_step_ns = time.perf_counter_ns() - t0
         self._read_physics(t)
+
+    def _control_args(self, t: float) -> tuple:
+        """What :func:`sim.kernels.control` is called with at time ``t``: the world's arrays."""
+        ctrl, ai, imp = self.controller, self.ai, self._impacts
+        return (t, self._kbuf, self._params, ctrl.state, ctrl.state_since, ctrl.foot,
+                ctrl.swing_end, ctrl.lost, ctrl.cop, ctrl.stand_axis, ctrl.stand_angle,
+                ctrl.stand_twist, ctrl.stand_pivot, ai.behavior, ai.goal_position,
+                ai.goal_heading, ai._any_position, ai._any_heading, self.held_force,
+                self.held_point, self.held_torque, imp.rows, imp.last_end, self.applied_force,
+                self.applied_point, self._xfrc)
 
     def _step_reference(self) -> None:
         """:meth:`step` with the numpy law (and for worlds without a controller)."""
@@ -285,12 +320,16 @@ class World:
                 self._check_warnings(t)
             self._read_reference()
             return
-        d, con = self.data, self.data.contact
-        if kernels.read_physics(self._xpos, self._xquat, self._xmat, self._qvel, con.geom,
-                                con.pos, con.efc_address, d.efc_force, self._geom_owner,
-                                self.layout.floor_geom, self.cfg.character.com_height,
-                                self._warnings, self._kbuf):
+        if kernels.read_physics(*self._physics_args()):
             self._check_warnings(t)
+
+    def _physics_args(self) -> tuple:
+        """What :func:`sim.kernels.read_physics` is called with: MuJoCo's data and ``_kbuf``
+        (the contact fields, args 4 to 6, are strided views unless there are 0 or 1)."""
+        d, con = self.data, self.data.contact
+        return (self._xpos, self._xquat, self._xmat, self._qvel, con.geom, con.pos,
+                con.efc_address, d.efc_force, self._geom_owner, self.layout.floor_geom,
+                self.cfg.character.com_height, self._warnings, self._kbuf)
 
     def _check_warnings(self, t: float) -> None:
         """Raise :class:`UnstableSimulation` if MuJoCo warned: naming the time, the body

@@ -138,3 +138,48 @@ def test_rate_auto_is_recorded_and_replayed_at(tmp_path, cli):
     assert rate["tick_cost"]["p99_us"] > 0
     assert plan_from_mcap(rec_path).cfg.world.dt == float(meta["dt"])
     assert f"of {rate['rate_hz']:.0f} Hz" in r.stderr  # the status line: achieved of asked
+
+
+def test_the_paced_loop_collects_garbage_in_its_slack_never_inside_a_tick(cfg):
+    """Python's collector used to run wherever an allocation tripped it, inside a tick (up
+    to 18 ms). In a paced session it is off; the loop runs the collections that fall due
+    from the pacer's wait, before it sleeps, and the cycles the ticks leave are still
+    freed while the session runs; after it, automatic collection is back on."""
+    import gc
+    import sys
+    import weakref
+
+    freed = [0]
+    where: list[str] = []
+    seen: dict[str, object] = {}
+
+    class Cycle:
+        def __init__(self) -> None:
+            self.me = self
+
+    def on_collect(phase: str, info: dict) -> None:
+        if phase == "start" and seen.get("running"):
+            names, f = set(), sys._getframe(1)
+            while f is not None:
+                names.add(f.f_code.co_qualname)
+                f = f.f_back
+            where.append("wait" if "Pacer.wait" in names else
+                         "tick" if "Session._tick" in names else "other")
+
+    def hook(session) -> None:
+        seen["running"] = True
+        seen["enabled"] = seen.get("enabled", False) or gc.isenabled()
+        for _ in range(20):  # garbage only the cyclic collector can free
+            weakref.finalize(Cycle(), lambda: freed.__setitem__(0, freed[0] + 1))
+        seen["freed_while_running"] = freed[0]
+
+    gc.callbacks.append(on_collect)
+    try:
+        opts = SessionOptions(sim=cfg, clock="sim", speed=1.0, duration=0.6)
+        Session(opts, on_tick=hook).run()
+        seen["running"] = False
+    finally:
+        gc.callbacks.remove(on_collect)
+    assert not seen["enabled"] and gc.isenabled()
+    assert where and set(where) == {"wait"}, where
+    assert seen["freed_while_running"] > 0

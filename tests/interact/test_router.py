@@ -34,6 +34,11 @@ class _WorldInputs:
         assert np.isfinite(torque).all()
         self.torque[ids] = torque
 
+    def hold_wrench(self, force, point, torque):
+        assert np.isfinite(force).all() and np.isfinite(point).all()
+        assert np.isfinite(torque).all()
+        self.force[:], self.point[:], self.torque[:] = force, point, torque
+
     def clear_external_forces(self):
         self.force[:] = 0.0
         self.torque[:] = 0.0

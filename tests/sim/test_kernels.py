@@ -5,7 +5,10 @@ with a walking goal, a heading goal, held device forces and torques."""
 from __future__ import annotations
 
 import itertools
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -114,3 +117,25 @@ def test_either_law_restores_the_others_state(name):
         dst.step()
     np.testing.assert_allclose(dst._kbuf, src._kbuf, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(dst.controller.state, src.controller.state)
+
+
+def test_a_world_is_built_with_its_kernels_compiled_so_its_first_step_compiles_nothing():
+    """A live session's first tick must not wait for numba (seconds on a cold cache): the
+    world compiles (or loads) every kernel its step calls when it is built. Checked in a fresh
+    process, where nothing is compiled yet: steps, with 0, 1 and more contacts (the contact
+    arrays' layouts), add no overload to any kernel."""
+    code = (
+        "from sim import kernels\n"
+        "from sim.config import load_sim_config\n"
+        "from sim.world import World\n"
+        "ks = (kernels.control, kernels.read_physics)\n"
+        "assert [len(k.overloads) for k in ks] == [0, 0]\n"
+        "w = World(load_sim_config(), 2)\n"
+        "built = [len(k.overloads) for k in ks]\n"
+        "for _ in range(300):\n"
+        "    w.step()\n"
+        "assert built == [1, 2] and [len(k.overloads) for k in ks] == built, built\n"
+        "print('ok')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300, cwd=Path(__file__).resolve().parents[2])
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
