@@ -50,9 +50,8 @@ class _Tape:
             self._blocks.append((np.empty((self.BLOCK, 3, self.n, 3)),
                                  np.empty((self.BLOCK, self.n), bool)))
         wrench, pushed = self._blocks[j]
-        w = wrench[k]
-        w[0], w[1], w[2] = a.force, a.point, a.torque
-        np.logical_or(a.force.any(axis=1), a.torque.any(axis=1), out=pushed[k])
+        wrench[k] = a.wrench
+        pushed[k] = a.pushed
         self._len += 1
 
     def __getitem__(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -87,7 +86,7 @@ class LastPush:
         """Before the world steps, after the router handed it the live forces (``applied``;
         None: nothing acts, nor did): note a push beginning, keep its wrench, or hand the
         world the replayed wrench instead. Returns what acts."""
-        live = applied is not None and bool(applied.force.any() or applied.torque.any())
+        live = applied is not None and bool(applied.pushed.any())
         began = live and not self._live
         self._live = live
         if began:  # a new push, also during a replay (which it ends)

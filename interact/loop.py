@@ -26,6 +26,7 @@ import gc
 import os
 import sys
 import time
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -141,10 +142,13 @@ class LoopStats:
 
     def __init__(self, period_ns: int, ring: int = RING) -> None:
         self.period_ns = period_ns
-        self.lateness = np.zeros(ring, np.int64)
-        self.period = np.zeros(ring, np.int64)
-        self.work = np.zeros(ring, np.int64)  # ns the tick spent outside the pacer's wait
-        self.step = np.zeros(ring, np.int64)  # ns of the world's mj_step in that tick
+        self._ring = ring
+        # written per tick as Python arrays (a store costs a third of numpy's), read as numpy
+        self._rings = [array("q", bytes(8 * ring)) for _ in range(4)]
+        self._late, self._period, self._work, self._step = self._rings
+        self.lateness, self.period, self.work, self.step = (np.frombuffer(a, np.int64)
+                                                            for a in self._rings)
+        # work: ns the tick spent outside the pacer's wait; step: the world's mj_step in it
         self.worked = 0
         self.ticks = 0
         self.overruns_1ms = 0  # ticks that started more than 1 ms late
@@ -158,28 +162,31 @@ class LoopStats:
         self.rate_window_s = 1.0  # what the last rate reading spanned (1 s before any)
 
     def record(self, tick: TickTime) -> None:
-        k = self.ticks % len(self.lateness)
-        self.lateness[k] = tick.lateness_ns
+        k = self.ticks % self._ring
+        late = tick.lateness_ns
+        self._late[k] = late
         if self._last_start is not None:
             p = tick.start_ns - self._last_start
-            self.period[k] = p
-            self.max_period_ns = max(self.max_period_ns, p)
+            self._period[k] = p
+            if p > self.max_period_ns:
+                self.max_period_ns = p
         else:
-            self.period[k] = -1
+            self._period[k] = -1
         self._last_start = tick.start_ns
         self.ticks += 1
-        if tick.lateness_ns > 1_000_000:
+        if late > 1_000_000:
             self.overruns_1ms += 1
         if tick.dropped:
             self.dropped += tick.dropped
             self.overrun_events += 1
-        self.max_lateness_ns = max(self.max_lateness_ns, tick.lateness_ns)
+        if late > self.max_lateness_ns:
+            self.max_lateness_ns = late
 
     def record_work(self, work_ns: int, step_ns: int) -> None:
         """One tick's work (its start to its end) and the mj_step inside it."""
-        k = self.worked % len(self.work)
-        self.work[k] = work_ns
-        self.step[k] = step_ns
+        k = self.worked % self._ring
+        self._work[k] = work_ns
+        self._step[k] = step_ns
         self.worked += 1
 
     def work_summary(self) -> dict[str, dict[str, float]]:

@@ -178,6 +178,20 @@ class Applied:
     point: np.ndarray  # (N, 3)
     torque: np.ndarray  # (N, 3) residual couple + applied sensor torques
     dt: float = 0.0
+    wrench: np.ndarray | None = None  # (3, N, 3): force, point, torque stacked (their base)
+
+    def __post_init__(self) -> None:
+        if self.wrench is None:
+            self.wrench = np.array([self.force, self.point, self.torque], float)
+            self.force, self.point, self.torque = self.wrench
+        self._pushed: np.ndarray | None = None
+
+    @property
+    def pushed(self) -> np.ndarray:
+        """(N,) bool: the characters a force or a couple acts on (worked out once)."""
+        if self._pushed is None:
+            self._pushed = self.wrench[::2].any(axis=(0, 2))
+        return self._pushed
 
     @property
     def route_impulse(self) -> np.ndarray:
@@ -424,18 +438,31 @@ class Router:
                 if piece is not None:
                     pieces.append(piece)
             acc.clear()
-        if not pieces:
-            if self._world_loaded:
-                world.clear_external_forces()
-                self._world_loaded = False
-                return self._empty()
-            return None
-        return self._load(world, state, pieces)
+        if pieces:
+            a = self._sum(state, pieces)
+            try:
+                world.hold_wrench(a.wrench)
+            except ValueError:  # a piece is not finite (rare): the others act, it is counted
+                finite = [pc for pc in pieces if self._finite(pc)]
+                if len(finite) == len(pieces):
+                    raise  # each is finite, their sum is not: no force the world can take
+                pieces = finite
+                if pieces:
+                    a = self._sum(state, pieces)
+                    world.hold_wrench(a.wrench)
+            if pieces:
+                self._world_loaded = True
+                return a
+        if self._world_loaded:
+            world.clear_external_forces()
+            self._world_loaded = False
+            return self._sum(state, [])
+        return None
 
     def _world_piece(self, i: int, h: _Held, f: np.ndarray, t0: np.ndarray,
                      state: CharacterState | Kinematics) -> tuple | None:
-        """(route, character, force, point, torque) in the world, or None (not finite,
-        or nothing acting)."""
+        """(route, character, force, point, torque) in the world, or None (nothing acting);
+        whether it is finite is checked on the sum (:meth:`apply`)."""
         if not (np.count_nonzero(f) or (self.use_torque[i] and np.count_nonzero(t0))):
             return None
         ci = h.char
@@ -460,31 +487,37 @@ class Router:
             tq = t0[0] * exc + t0[2] * ezc + np.array([0.0, t0[1], 0.0])
         else:
             tq = t0
-        p = state.r[ci] + rot @ h.point
-        if not math.isfinite(float(f.sum() + p.sum() + tq.sum())):
-            self.counters[i].nonfinite += 1
-            return None
-        return i, ci, f, p, tq
+        return i, ci, f, state.r[ci] + rot @ h.point, tq
 
-    def _load(self, world: Any, state: CharacterState | Kinematics,
-              pieces: list[tuple]) -> Applied:
+    def _finite(self, piece: tuple) -> bool:
+        """Whether a piece's force, point and torque are finite (else it is counted)."""
+        i, _, f, p, tq = piece
+        if math.isfinite(float(f.sum() + p.sum() + tq.sum())):
+            return True
+        self.counters[i].nonfinite += 1
+        return False
+
+    def _sum(self, state: CharacterState | Kinematics, pieces: list[tuple]) -> Applied:
         """Sum the pieces per route (for the record) and per character (for the world): the
         resultant at one point, and the couple that keeps the torque about the centre of
-        mass exact when pieces act at different points."""
+        mass exact when pieces act at different points. Every character is in it (what
+        acted before and not now is zero)."""
         n, r = self.n, len(self.routes)
-        route_f, route_p = np.zeros((r, 3)), np.zeros((r, 3))
+        routes, wrench = np.zeros((2, r, 3)), np.zeros((3, n, 3))
+        route_f, route_p = routes
+        force, point, torque = wrench
         ok = np.zeros(r, bool)
+        a = Applied(route_force=route_f, route_point=route_p, route_active=ok,
+                    route_character=self.char.copy(), force=force, point=point,
+                    torque=torque, dt=self.dt, wrench=wrench)
         for i, _, f, p, _ in pieces:
             route_f[i] = route_f[i] + f if ok[i] else f
             route_p[i] = p
             ok[i] = True
-        force = np.zeros((n, 3))
-        point = np.zeros((n, 3))
-        torque = np.zeros((n, 3))
         if len({pc[1] for pc in pieces}) == len(pieces):  # one push per character
             for _, c, f, p, tq in pieces:
                 force[c], point[c], torque[c] = f, p, tq
-            return self._hand(world, route_f, route_p, ok, force, point, torque)
+            return a
         chars = np.array([pc[1] for pc in pieces], np.int64)
         f_w = np.array([pc[2] for pc in pieces])
         p_w = np.array([pc[3] for pc in pieces])
@@ -503,21 +536,4 @@ class Router:
             rc = state.r[c]
             torque[c] += (np.cross(p_w[mine] - rc, f_w[mine]).sum(axis=0)
                           - np.cross(point[c] - rc, force[c]))
-        return self._hand(world, route_f, route_p, ok, force, point, torque)
-
-    def _hand(self, world: Any, route_f: np.ndarray, route_p: np.ndarray, ok: np.ndarray,
-              force: np.ndarray, point: np.ndarray, torque: np.ndarray) -> Applied:
-        """Hand the world every character's force, point and couple (all of them: what
-        acted before and not now is replaced by zero)."""
-        world.hold_wrench(force, point, torque)
-        self._world_loaded = True
-        return Applied(route_force=route_f, route_point=route_p, route_active=ok,
-                       route_character=self.char.copy(), force=force, point=point,
-                       torque=torque, dt=self.dt)
-
-    def _empty(self) -> Applied:
-        r, n = len(self.routes), self.n
-        return Applied(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
-                       route_active=np.zeros(r, bool), route_character=self.char.copy(),
-                       force=np.zeros((n, 3)), point=np.zeros((n, 3)), torque=np.zeros((n, 3)),
-                       dt=self.dt)
+        return a

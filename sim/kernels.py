@@ -20,11 +20,32 @@ anywhere else cannot leave a stale cache behind.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from typing import Any
 
 import numba
 import numpy as np
 from numba import njit
+
+
+def _probe() -> None:  # a function of this file: where numba would cache this file's kernels
+    pass
+
+
+def _ensure_cache_dir() -> None:
+    """numba caches beside this file (``__pycache__``) or, where that cannot be written (an
+    install in a read-only site-packages), in the user's cache directory; with neither (a
+    user without a writable home) ``cache=True`` fails at import. Then the cache goes to a
+    directory of this user's in the temporary directory: importing never fails."""
+    try:
+        njit(cache=True)(_probe)
+    except RuntimeError:
+        numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(),
+                                              f"interact-numba-cache-{os.getuid()}")
+
+
+_ensure_cache_dir()
 
 
 def compile_for(kernel: Any, args: tuple, strided: tuple[int, ...] = ()) -> None:

@@ -212,15 +212,13 @@ class World:
             raise ValueError("external torque is not finite")
         self.held_torque[ids] = torque
 
-    def hold_wrench(self, force: np.ndarray, point: np.ndarray, torque: np.ndarray) -> None:
-        """Hold every character's force (N, 3) at world ``point`` (N, 3) and couple (N, 3)
-        until changed: :meth:`set_external_force` and :meth:`set_external_torque` for all
-        characters in one call, the router's every tick."""
-        if not math.isfinite(float(force.sum() + point.sum() + torque.sum())):
+    def hold_wrench(self, wrench: np.ndarray) -> None:
+        """Hold every character's force, world point and couple, ``wrench`` (3, N, 3), until
+        changed: :meth:`set_external_force` and :meth:`set_external_torque` for all
+        characters in one call (the router's, every tick), refused if not finite."""
+        if not math.isfinite(float(wrench.sum())):
             raise ValueError("external force, point or torque is not finite")
-        self.held_force[:] = force
-        self.held_point[:] = point
-        self.held_torque[:] = torque
+        self.held_force[:], self.held_point[:], self.held_torque[:] = wrench
 
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0

@@ -55,16 +55,23 @@ CHANNEL = Channel("/forces/applied", schema("interact.AppliedForces", {
 
 def rows(a: Applied, tick: int, t: float) -> list[tuple]:
     """The tick's flat rows of :data:`ROWS`: one per active route and per character acted on
-    (one saying neither when nothing acts); they decode to the tick's message (its JSON schema)."""
+    (one saying neither when nothing acts); they decode to the tick's message (its JSON schema).
+    Read as Python floats in two calls (the loop writes them every tick); a float's product
+    with ``dt`` is numpy's to the bit."""
     out = []
+    dt = a.dt
+    route_f, route_p = a.route_force.tolist(), a.route_point.tolist()
     for i in np.flatnonzero(a.route_active).tolist():
-        f = a.route_force[i]
-        out.append((tick, t, ROUTE, i, int(a.route_character[i]), *f.tolist(),
-                    *a.route_point[i].tolist(), *_ZERO, *(f * a.dt).tolist()))
-    for c in np.flatnonzero(a.force.any(axis=1) | a.torque.any(axis=1)).tolist():
-        f = a.force[c]
-        out.append((tick, t, CHARACTER, c, c, *f.tolist(), *a.point[c].tolist(),
-                    *a.torque[c].tolist(), *(f * a.dt).tolist()))
+        f = route_f[i]
+        out.append((tick, t, ROUTE, i, int(a.route_character[i]), *f, *route_p[i], *_ZERO,
+                    f[0] * dt, f[1] * dt, f[2] * dt))
+    force, point, torque = a.wrench.tolist()
+    n = len(force)  # a few characters: each looked at; many: those numpy finds pushed
+    for c in range(n) if n <= 4 else np.flatnonzero(a.pushed).tolist():
+        f, tq = force[c], torque[c]
+        if any(f) or any(tq):
+            out.append((tick, t, CHARACTER, c, c, *f, *point[c], *tq,
+                        f[0] * dt, f[1] * dt, f[2] * dt))
     return out or [(tick, t, NOTHING, -1, -1, *_ZERO, *_ZERO, *_ZERO, *_ZERO)]
 
 

@@ -34,10 +34,10 @@ class _WorldInputs:
         assert np.isfinite(torque).all()
         self.torque[ids] = torque
 
-    def hold_wrench(self, force, point, torque):
-        assert np.isfinite(force).all() and np.isfinite(point).all()
-        assert np.isfinite(torque).all()
-        self.force[:], self.point[:], self.torque[:] = force, point, torque
+    def hold_wrench(self, wrench):
+        if not np.isfinite(wrench).all():
+            raise ValueError("not finite")  # as the world refuses it
+        self.force[:], self.point[:], self.torque[:] = wrench
 
     def clear_external_forces(self):
         self.force[:] = 0.0

@@ -5,8 +5,11 @@ with a walking goal, a heading goal, held device forces and torques."""
 from __future__ import annotations
 
 import itertools
+import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -139,3 +142,23 @@ def test_a_world_is_built_with_its_kernels_compiled_so_its_first_step_compiles_n
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=300, cwd=Path(__file__).resolve().parents[2])
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+@pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("setpriv"),
+                    reason="needs root to run the world as a user who can write no cache")
+def test_a_user_who_can_write_no_cache_still_gets_a_compiled_world():
+    """As ``nobody`` (HOME unwritable, the checkout read-only to it: an install in a system
+    site-packages) numba has nowhere to cache and ``cache=True`` used to fail at import; the
+    kernels then cache in the temporary directory, and the world steps."""
+    code = ("from sim import kernels\nfrom sim.config import load_sim_config\n"
+            "from sim.world import World\nw = World(load_sim_config())\nw.step()\n"
+            "print(kernels.numba.config.CACHE_DIR)\n")
+    r = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
+                        sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300, cwd=Path(__file__).resolve().parents[2],
+                       env={**{k: v for k, v in os.environ.items()
+                               if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")},
+                            # egl: mujoco's glfw import probes glfw in a child python
+                            "HOME": "/nonexistent", "MUJOCO_GL": "egl"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().startswith(tempfile.gettempdir()), r.stdout
