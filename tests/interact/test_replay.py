@@ -177,12 +177,18 @@ def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
 def test_a_long_csv_log_replays_in_bounded_memory(tmp_path):
     """Issue 12: a 1 M-row log took 1.45 GB (10 M rows 13.9 GB): every row became a dict
     before anything ran. Now the log is streamed: 150,000 rows (1.5 s at 100 kHz, every one
-    delivered to the session) peak under 200 MB, about what a 1,000-row log takes (~90 MB;
-    the old reader took ~220 MB more for these rows)."""
-    _write_log(tmp_path / "long.csv", 150_000, 1e-5)
-    rc, peak = _peak_rss_mb(["replay", "long.csv", "--as-fast-as-possible", "--headless",
-                             "--quiet", "--tail", "0"], tmp_path)
-    assert rc == 0 and peak < 200, peak
+    delivered to the session) peak within a few MB of what a 1,000-row log takes (the old
+    reader took ~220 MB more for these rows), under 200 MB in all (~185 MB, most of it
+    MuJoCo and the world's compiled kernels, loaded from numba's cache)."""
+    peaks = []
+    for rows in (1_000, 150_000):
+        _write_log(tmp_path / "log.csv", rows, 1e-5)
+        rc, peak = _peak_rss_mb(["replay", "log.csv", "--as-fast-as-possible", "--headless",
+                                 "--quiet", "--tail", "0"], tmp_path)
+        assert rc == 0
+        peaks.append(peak)
+    assert peaks[1] - peaks[0] < 30, peaks
+    assert peaks[1] < 200, peaks
 
 
 def test_a_replay_reads_only_the_rows_it_replays(tmp_path, capsys):
