@@ -50,6 +50,9 @@ from sim.state import STANDING_UP, STATE_NAMES, UPRIGHT, CharacterState, heading
 
 DEFAULT_CONFIG = "display.toml"
 UP = np.array([0.0, 1.0, 0.0])
+FLOOR = np.array([1.0, 0.0, 1.0])  # keeps the part of a vector along the floor
+MAX_TILT = math.radians(20.0)  # the most a foot turns up about its ankle out of the floor
+ROLL_EPS = 0.002  # m: a locked foot's other contact this much lower takes over (it rolls)
 CALIBRATION_SAMPLES = 720  # phases per cycle sampled to calibrate the stride
 FLINCH_SUBSTEP = 0.004  # s: the spring is integrated in steps no longer than this
 FORCE_EPS = 1e-6  # N
@@ -414,6 +417,13 @@ class Display:
             own |= {skel.n_joints + k for k, s in enumerate(skel.surface) if s.joint in own}
             members.append(sorted(own | set(lb.contacts)))
         self.members = members
+        # the points each end joint (ankle, wrist) carries: the foot or the hand
+        self.end_points = []
+        for lb in limbs:
+            own = set(_subtree(skel, lb.end))
+            own |= {skel.n_joints + k for k, s in enumerate(skel.surface)
+                    if s.joint in own | {lb.end}}
+            self.end_points.append(np.array(sorted(own | set(lb.contacts)), dtype=int))
         limb_points = set().union(*members) if members else set()
         self.trunk = np.array([p for p in range(len(skel.point_names)) if p not in limb_points])
         # what the body may not be lowered through: the trunk and every knee and elbow (IK
@@ -454,6 +464,7 @@ class Display:
         self.arc = np.zeros((n, nl))  # step height of the current step
         self.pivot = np.zeros((n, nl, 3))  # where a locked limb's landing contact stays
         self.pivot_off = np.zeros((n, nl, 3))  # that contact in the end joint's frame
+        self.plant_gap = np.zeros((n, nl, 3))  # the keyframes' contact off the lock at landing
         self._end_r = np.tile(np.eye(3), (n, nl, 1, 1))  # the keyframe end joints now
         self.yaw = np.zeros((n, nl))  # heading of a locked foot
         self._prev_ends: np.ndarray | None = None
@@ -463,6 +474,7 @@ class Display:
         self._dy: np.ndarray | None = None  # the root's offset off the rigid body, last update
         self._speed = np.zeros((n, nl))  # the keyframe end joints' horizontal speed
         self._sole_now = np.zeros((n, nl))
+        self._shown: np.ndarray | None = None  # (N, P, 3) the points as last displayed
 
     def continue_from(self, other: Display) -> None:
         """Go on from where ``other`` (of another keyframe set, same characters) is: the
@@ -699,13 +711,17 @@ class Display:
         on_feet = np.isin(state, (UPRIGHT, STANDING_UP))
         if self.feet.size and on_feet.any():
             local, wr, wp = self._feet_down(local, quat, root_p, wr, wp, on_feet)
+        if self.cfg.feet.enabled:
+            local, wr, wp = self._hold_locks(local, quat, root_p, wr, wp)
         pts = point_positions(skel, wr, wp)
         # the lowest part touches the floor: nothing below it, nothing floating above it (a
         # locked limb that reaches its lock is on the floor already)
         sink = -self._heights(pts).min(axis=1)[:, None]
         planted = self.mode == PLANTED
+        pts = pts + sink[..., None] * UP
+        self._shown = pts
         return DisplayedPose(frame.t, skel, local, quat, root_p + sink * UP,
-                             wr, wp + sink[..., None] * UP, pts + sink[..., None] * UP, planted)
+                             wr, wp + sink[..., None] * UP, pts, planted)
 
     def _support(self, free_low: np.ndarray, hard_low: np.ndarray, sole: np.ndarray
                  ) -> np.ndarray:
@@ -789,6 +805,7 @@ class Display:
         self.mode[moving & (self.progress >= 1.0)] = FREE
         # plant: lock the end joint where it is, its contact on the floor
         new = (self.mode == FREE) & can_plant
+        settled = np.zeros(n, bool) if rest is None else rest & self.settled
         if new.any():
             # the contact that touches first stays where it lands: the foot rolls onto the
             # floor about it (heel strike), it does not slide
@@ -798,9 +815,16 @@ class Display:
                     continue
                 touch = np.argmin(heights[np.ix_(rows, self.contacts[k])], axis=1)
                 off = self.contact_off[k][touch]
-                at = ends[rows, k] + np.einsum("nab,nb->na", end_r[rows, k], off)
+                kf = ends[rows, k] + np.einsum("nab,nb->na", end_r[rows, k], off)
+                # where it was last seen: it stays there from the first moment (stepping in
+                # at rest, where the keyframes stand)
+                at = kf.copy()
+                if self._shown is not None:
+                    seen = ~settled[rows]
+                    at[seen] = self._shown[rows[seen], self.contacts[k][touch[seen]]]
                 at[:, 1] = 0.0
                 self.pivot[rows, k] = at
+                self.plant_gap[rows, k] = (kf - at) * FLOOR
                 self.pivot_off[rows, k] = off
             self.yaw[new] = _heading(end_r[new])
             self.mode[new] = PLANTED
@@ -811,15 +835,42 @@ class Display:
         self._start(planted & lifted, ft.release_time, 0.0)
         # step when it drifts or twists too far from where the keyframes put it
         planted = self.mode == PLANTED
-        # how far the lock holds its contact from where the keyframes put that contact
+        self._roll_over(planted)
+        # how far the keyframes' contact has moved from the lock since it landed (settled,
+        # how far the lock is from where the keyframes stand)
         held = ends + np.einsum("nlab,nlb->nla", end_r, self.pivot_off)
+        held = held - np.where(settled[:, None, None], 0.0, self.plant_gap)
         drift = np.linalg.norm((self.pivot - held)[..., [0, 2]], axis=-1)
         twist = np.abs(_wrap(self.yaw - _heading(end_r))) * self.is_foot
         limit = np.full((n, nl), ft.max_drift)
-        if rest is not None:
-            limit[rest & self.settled] = self.cfg.settle.step_in
+        limit[settled] = self.cfg.settle.step_in
         self._force_steps(planted & ((drift > limit) | (twist > ft.max_twist)), drift)
         self._update_weights()
+
+    def _roll_over(self, planted: np.ndarray) -> None:
+        """Locked feet roll over their soles (heel to toe): where the keyframes turn a foot so
+        that another of its contacts comes lower than the one it stands on, that one takes over
+        where it is, and the foot turns about it, instead of being pushed into the floor (and
+        its straight leg folded at the knee to lift it out)."""
+        rows = np.argwhere(planted & self.is_foot[None])
+        if not len(rows):
+            return
+        turn = self._lock_turn(self.weight)
+        for k in np.unique(rows[:, 1]):
+            i = rows[rows[:, 1] == k, 0]
+            rel = self.contact_off[k][None] - self.pivot_off[i, k][:, None]  # (M, C, 3)
+            now = np.einsum("mab,mcb->mca", turn[i, k], rel)
+            low = np.argmin(now[..., 1], axis=1)
+            m = np.arange(len(i))
+            go = now[m, low, 1] < -ROLL_EPS
+            if not go.any():
+                continue
+            i, low, m = i[go], low[go], m[go]
+            shift = now[m, low]
+            seen = np.einsum("mab,mb->ma", self._end_r[i, k], rel[m, low])
+            self.pivot[i, k] += shift * FLOOR
+            self.plant_gap[i, k] += (seen - shift) * FLOOR  # the drift goes on as it was
+            self.pivot_off[i, k] = self.contact_off[k][low]
 
     def _update_weights(self) -> None:
         moving = self.mode == MOVING
@@ -891,11 +942,15 @@ class Display:
 
     def _lock_targets(self, ends: np.ndarray) -> np.ndarray:
         """(N, L, 3) where each end joint goes: from the keyframes toward its lock by the
-        lock's weight, lifted along a step's arc."""
+        lock's weight, lifted along a step's arc. A planting limb's landing contact stays
+        where it landed from the first moment (the foot rolls onto the floor about it, it does
+        not slide in): only its height blends into the lock, from above the floor."""
         arc = np.where(self.mode == MOVING,
                        self.arc * np.sin(math.pi * np.clip(self.progress, 0.0, 1.0)), 0.0)
         locked = self._locked(self._lock_turn(self.weight))
-        return ends + self.weight[..., None] * (locked - ends) + arc[..., None] * UP
+        off = ends - locked
+        off = np.where((self.mode == PLANTED)[..., None], np.maximum(off * UP, 0.0), off)
+        return locked + (1.0 - self.weight[..., None]) * off + arc[..., None] * UP
 
     def _reach(self, hips: np.ndarray, ends: np.ndarray, warped: np.ndarray, room: np.ndarray
                ) -> np.ndarray:
@@ -905,7 +960,7 @@ class Display:
         be reached even so steps at once."""
         most = np.minimum(self.cfg.ground.max_pelvis_drop, room)[:, None]
         target = self._lock_targets(ends)
-        reach = (self.l1 + self.l2)[None, :] * ik.REACH
+        reach = self._hard_reach()[None, :]
         dh = np.linalg.norm((target - hips)[..., [0, 2]], axis=-1)
         need = hips[..., 1] - target[..., 1] - np.sqrt(np.maximum(reach * reach - dh * dh, 0.0))
         on = self.weight > 0.0
@@ -924,8 +979,65 @@ class Display:
         i, k = rows[:, 0], rows[:, 1]
         target = self._lock_targets(ends)[i, k]
         turn = self._lock_turn(self.weight)[i, k]
+        roll = self.is_foot[k] & (self.weight[i, k] > 0.0)
+        if roll.any():
+            j = np.flatnonzero(roll)
+            target[j], turn[j] = self._roll(world_p[i[j], self.uppers[k[j]]], target[j],
+                                            turn[j], self.pivot_off[i[j], k[j]],
+                                            self._hard_reach()[k[j]])
         return ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target,
                         turn, self.is_foot[k])
+
+    def _hard_reach(self) -> np.ndarray:
+        """(L,) how far each limb reaches."""
+        return (self.l1 + self.l2) * ik.REACH
+
+    @staticmethod
+    def _roll(hips: np.ndarray, ankle: np.ndarray, turn: np.ndarray, off: np.ndarray,
+              reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Locked feet (M rows) whose ankle target is out of the leg's reach roll about their
+        landing contact (the heel lifts, as a foot pushing off does) just far enough that it
+        is in reach, instead of the leg pulling the foot off its place. ``off`` (M, 3) is the
+        contact in the foot's frame, ``turn`` (M, 3, 3) the foot's world rotation. Returns the
+        ankle targets and rotations."""
+        contact = ankle + np.einsum("mab,mb->ma", turn, off)
+        rho = np.linalg.norm(off, axis=1)
+        to_hip = hips - contact
+        dist = np.linalg.norm(to_hip, axis=1)
+        go = (np.linalg.norm(ankle - hips, axis=1) > reach) & (dist < reach + rho) & (
+            dist > 1e-9) & (rho > 1e-9)
+        if not go.any():
+            return ankle, turn
+        u = to_hip / np.maximum(dist, 1e-12)[:, None]
+        # the ankles rho from the contact and reach from the hip lie on a circle about the
+        # contact-hip line: the nearest of them to the target
+        a = (dist * dist + rho * rho - reach * reach) / (2.0 * np.maximum(dist, 1e-12))
+        radius = np.sqrt(np.maximum(rho * rho - a * a, 0.0))
+        v = ankle - contact
+        v = v - np.sum(v * u, axis=1, keepdims=True) * u
+        vn = np.linalg.norm(v, axis=1, keepdims=True)
+        new = contact + a[:, None] * u + radius[:, None] * v / np.maximum(vn, 1e-12)
+        go &= vn[:, 0] > 1e-9
+        swing = rot.to_matrix(rot.between(ankle - contact, new - contact))
+        return (np.where(go[:, None], new, ankle),
+                np.where(go[:, None, None], swing @ turn, turn))
+
+    def _hold_locks(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
+                    world_r: np.ndarray, world_p: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Planted limbs whose landing contact the layers since the IK moved along the floor
+        (keeping a limb out of the floor turns it about its knee) are moved back over their
+        place, turned as they are: a planted foot does not slide."""
+        ends, pts = world_p[:, self.ends], world_r[:, self.ends]
+        contact = ends + np.einsum("nlab,nlb->nla", pts, self.pivot_off)
+        err = (self.pivot - contact) * FLOOR
+        rows = np.argwhere((self.mode == PLANTED) & (np.linalg.norm(err, axis=-1) > 1e-5))
+        if len(rows) == 0:
+            return local, world_r, world_p
+        i, k = rows[:, 0], rows[:, 1]
+        local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows,
+                         ends[i, k] + err[i, k], pts[i, k], self.is_foot[k])
+        return (local, *world_pose(self.skel, quat, root_p, local))
 
     def _feet_down(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
                    world_r: np.ndarray, world_p: np.ndarray, which: np.ndarray
@@ -947,12 +1059,52 @@ class Display:
         world_r, world_p = world_pose(self.skel, quat, root_p, local)
         return self._clamp_limbs(local, quat, root_p, world_r, world_p)
 
+    def _tilt_ends(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
+                   world_r: np.ndarray, world_p: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Feet whose toe or heel reaches below the floor turn up about the ankle just so far
+        that the deepest of them is on it (at most ``MAX_TILT``), as a foot meets the ground:
+        lifting the ankle of a nearly straight leg instead would fold the knee a long way for
+        a few centimetres (the knee snaps). What the turn cannot lift is left to the limb's
+        lift."""
+        pts = point_positions(self.skel, world_r, world_p)
+        h = self._heights(pts)
+        changed = False
+        for k in self.feet:
+            own, end, mid = self.end_points[k], self.ends[k], self.skel.limbs[k].mid
+            low = np.argmin(h[:, own], axis=1)
+            pen = -h[np.arange(self.n), own[low]]
+            rows = np.flatnonzero((pen > 1e-5) & (h[:, end] > 0.0))
+            if not rows.size:
+                continue
+            v = pts[rows, own[low[rows]]] - world_p[rows, end]
+            length = np.linalg.norm(v, axis=1)
+            y = np.minimum(v[:, 1] + pen[rows], length)
+            flat = np.linalg.norm(v[:, [0, 2]], axis=1)
+            scale = np.sqrt(np.maximum(length * length - y * y, 0.0)) / np.maximum(flat, 1e-12)
+            want = np.column_stack([v[:, 0] * scale, y, v[:, 2] * scale])
+            swing = rot.between(v, want)
+            angle = rot.angle_between(swing, np.array([1.0, 0.0, 0.0, 0.0]))
+            swing = rot.slerp(np.tile([1.0, 0.0, 0.0, 0.0], (len(rows), 1)), swing,
+                              np.minimum(1.0, MAX_TILT / np.maximum(angle, 1e-12))[:, None])
+            turn = rot.to_matrix(swing) @ world_r[rows, end]
+            q = rot.from_matrix(np.swapaxes(world_r[rows, mid], -1, -2) @ turn)
+            old = local[rows, end]
+            local = local.copy() if not changed else local
+            local[rows, end] = np.where(np.sum(q * old, axis=1, keepdims=True) < 0.0, -q, q)
+            changed = True
+        if not changed:
+            return local, world_r, world_p
+        return (local, *world_pose(self.skel, quat, root_p, local))
+
     def _clamp_limbs(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
                      world_r: np.ndarray, world_p: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lift every limb that reaches below the floor just onto it: by its end (a toe, a
-        hand), or, where its knee or elbow is what sinks, by swinging it up about the hip or
+        """Lift every limb that reaches below the floor just onto it: first by turning its
+        foot or hand up about the ankle or wrist (:meth:`_tilt_ends`), then by its end (a toe,
+        a hand), or, where its knee or elbow is what sinks, by swinging it up about the hip or
         shoulder. Returns the pose after."""
+        local, world_r, world_p = self._tilt_ends(local, quat, root_p, world_r, world_p)
         h = self._heights(point_positions(self.skel, world_r, world_p))
         pen = np.stack([np.maximum(0.0, -h[:, m].min(axis=1)) for m in self.members], axis=1)
         rows = np.argwhere(pen > 1e-5)
@@ -971,8 +1123,9 @@ class Display:
 
 # what :meth:`Display.continue_from` carries over (besides the correspondence)
 _STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t",
-          "_acting", "mode", "weight", "progress", "duration", "arc", "pivot", "pivot_off", "yaw",
-          "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "_dy")
+          "_acting", "mode", "weight", "progress", "duration", "arc", "pivot", "pivot_off",
+          "plant_gap", "yaw", "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "_dy",
+          "_shown")
 
 
 def _subtree(skel: Skeleton, j: int) -> list[int]:

@@ -85,7 +85,8 @@ def test_the_displayed_pose_names_its_points_and_splits_and_joins(space, pushed)
     assert pose.points.shape == (3, len(names), 3) and pose.limb_names == [
         "foot_l", "foot_r", "hand_l", "hand_r"]
     np.testing.assert_allclose(pose.joints()[..., :3, 3], pose.world_p)
-    np.testing.assert_allclose(pose.points, point_positions(skel, pose.world_r, pose.world_p))
+    np.testing.assert_allclose(pose.points, point_positions(skel, pose.world_r, pose.world_p),
+                               atol=1e-12)  # points on the floor: y is 0 to rounding
     back = type(pose).join([pose.take(slice(0, 1)), pose.take(slice(1, 3))])
     for a, b in zip((back.points, back.local, back.planted), (pose.points, pose.local,
                                                               pose.planted), strict=True):

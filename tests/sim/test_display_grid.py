@@ -124,9 +124,6 @@ def test_planted_feet_stick_and_carry_the_walk(grid):
     assert share >= 0.4, share
 
 
-@pytest.mark.xfail(strict=True, reason="stepping back at up to 2 m/s the locks release and "
-                   "re-plant within a few frames: the strong pushes' stance slides are about 2.4 "
-                   "cm p95")
 def test_planted_feet_stick_under_the_strong_pushes_too(grid):
     skel = grid.space.kset.skeleton
     feet = [k for k, lb in enumerate(skel.limbs) if lb.kind == "foot"]
