@@ -417,13 +417,6 @@ class Display:
             own |= {skel.n_joints + k for k, s in enumerate(skel.surface) if s.joint in own}
             members.append(sorted(own | set(lb.contacts)))
         self.members = members
-        # the points each end joint (ankle, wrist) carries: the foot or the hand
-        self.end_points = []
-        for lb in limbs:
-            own = set(_subtree(skel, lb.end))
-            own |= {skel.n_joints + k for k, s in enumerate(skel.surface)
-                    if s.joint in own | {lb.end}}
-            self.end_points.append(np.array(sorted(own | set(lb.contacts)), dtype=int))
         limb_points = set().union(*members) if members else set()
         self.trunk = np.array([p for p in range(len(skel.point_names)) if p not in limb_points])
         # what the body may not be lowered through: the trunk and every knee and elbow (IK
@@ -1027,7 +1020,8 @@ class Display:
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Planted limbs whose landing contact the layers since the IK moved along the floor
         (keeping a limb out of the floor turns it about its knee) are moved back over their
-        place, turned as they are: a planted foot does not slide."""
+        place, turned as they are (so no part of them goes lower): a planted foot does not
+        slide."""
         ends, pts = world_p[:, self.ends], world_r[:, self.ends]
         contact = ends + np.einsum("nlab,nlb->nla", pts, self.pivot_off)
         err = (self.pivot - contact) * FLOOR
@@ -1036,7 +1030,7 @@ class Display:
             return local, world_r, world_p
         i, k = rows[:, 0], rows[:, 1]
         local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows,
-                         ends[i, k] + err[i, k], pts[i, k], self.is_foot[k])
+                         ends[i, k] + err[i, k], pts[i, k], np.ones(len(rows), dtype=bool))
         return (local, *world_pose(self.skel, quat, root_p, local))
 
     def _feet_down(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
@@ -1062,8 +1056,8 @@ class Display:
     def _tilt_ends(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
                    world_r: np.ndarray, world_p: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Feet whose toe or heel reaches below the floor turn up about the ankle just so far
-        that the deepest of them is on it (at most ``MAX_TILT``), as a foot meets the ground:
+        """Feet whose heel or toe tip reaches below the floor turn up about the ankle just so
+        far that it is on it (at most ``MAX_TILT``), as a foot meets the ground:
         lifting the ankle of a nearly straight leg instead would fold the knee a long way for
         a few centimetres (the knee snaps). What the turn cannot lift is left to the limb's
         lift."""
@@ -1071,22 +1065,34 @@ class Display:
         h = self._heights(pts)
         changed = False
         for k in self.feet:
-            own, end, mid = self.end_points[k], self.ends[k], self.skel.limbs[k].mid
-            low = np.argmin(h[:, own], axis=1)
-            pen = -h[np.arange(self.n), own[low]]
-            rows = np.flatnonzero((pen > 1e-5) & (h[:, end] > 0.0))
+            sole, end, mid = self.contacts[k], self.ends[k], self.skel.limbs[k].mid
+            if len(sole) < 2:
+                continue
+            hs = np.sort(h[:, sole], axis=1)
+            low = sole[np.argmin(h[:, sole], axis=1)]
+            # the deepest sole point rises to the floor, or level with the next one: what
+            # the turn leaves (both in the floor) is the lift's; where two are equally deep
+            # nothing turns, so the turn never flips from heel to toe
+            rise = np.clip(np.minimum(-hs[:, 0], hs[:, 1] - hs[:, 0]), 0.0, None)
+            axis = world_r[:, end][:, :, 0] * FLOOR  # the foot's own lateral axis, levelled
+            norm = np.linalg.norm(axis, axis=1)
+            fade = _smoothstep(norm, 0.3, 0.6)  # a foot on its side does not pitch
+            rows = np.flatnonzero((rise > 1e-6) & (fade > 0.0))
             if not rows.size:
                 continue
-            v = pts[rows, own[low[rows]]] - world_p[rows, end]
-            length = np.linalg.norm(v, axis=1)
-            y = np.minimum(v[:, 1] + pen[rows], length)
-            flat = np.linalg.norm(v[:, [0, 2]], axis=1)
-            scale = np.sqrt(np.maximum(length * length - y * y, 0.0)) / np.maximum(flat, 1e-12)
-            want = np.column_stack([v[:, 0] * scale, y, v[:, 2] * scale])
-            swing = rot.between(v, want)
-            angle = rot.angle_between(swing, np.array([1.0, 0.0, 0.0, 0.0]))
-            swing = rot.slerp(np.tile([1.0, 0.0, 0.0, 0.0], (len(rows), 1)), swing,
-                              np.minimum(1.0, MAX_TILT / np.maximum(angle, 1e-12))[:, None])
+            axis = axis[rows] / norm[rows, None]
+            v = pts[rows, low[rows]] - world_p[rows, end]
+            along = np.sum(v * axis, axis=1, keepdims=True) * axis
+            perp = v - along
+            cy, sy = perp[:, 1], np.cross(axis, perp)[:, 1]  # y(phi) = along_y + cy cos + sy sin
+            radius = np.hypot(cy, sy)
+            phase = np.arctan2(sy, cy)
+            want = np.clip((v[:, 1] + rise[rows] - along[:, 1]) / np.maximum(radius, 1e-12),
+                           -1.0, 1.0)
+            phi = _wrap(np.stack([phase + np.arccos(want), phase - np.arccos(want)]))
+            phi = phi[np.argmin(np.abs(phi), axis=0), np.arange(len(rows))]
+            phi = np.clip(phi, -MAX_TILT, MAX_TILT) * fade[rows]
+            swing = np.column_stack([np.cos(0.5 * phi), np.sin(0.5 * phi)[:, None] * axis])
             turn = rot.to_matrix(swing) @ world_r[rows, end]
             q = rot.from_matrix(np.swapaxes(world_r[rows, mid], -1, -2) @ turn)
             old = local[rows, end]
