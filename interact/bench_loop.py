@@ -139,10 +139,14 @@ def measure(seconds: float, render: bool) -> dict[str, Any]:
         # the start of the tick that applied it
         "arrival_to_tick_us": {"p50": round(float(np.percentile(queued_a, 50)), 1),
                                "p99": round(float(np.percentile(queued_a, 99)), 1)},
-        # the tick's own work, beside the bare mj_step timed inside the same ticks
-        "tick_work_us": {k: lp["tick_work_us"][k] for k in ("p50", "p99")},
+        # the tick's own work, beside the bare mj_step timed inside the same ticks, and
+        # their ratio percentile by percentile: work p50 / mj_step p50, work p99 / mj_step p99
+        "tick_work_us": {k: lp["tick_work_us"][k] for k in ("p50", "p99", "max")},
         "mujoco_step_us": {k: lp["mujoco_step_us"][k] for k in ("p50", "p99")},
     }
+    w, m = out["tick_work_us"], out["mujoco_step_us"]
+    out["work_per_mj_step"] = {k: round(w[k] / m[k], 1) if m[k] > 0 else 0.0
+                               for k in ("p50", "p99")}
     extra = {"probes": len(writes), "matched": len(lat), "dropped": lp["dropped"],
              "ticks": lp["ticks"], "scheduling": started.get("scheduling", "?"),
              "render": renderer.label if renderer else "none",
@@ -195,9 +199,10 @@ def format_table(result: dict) -> str:
         w, m, q = r["tick_work_us"], r["mujoco_step_us"], r["arrival_to_tick_us"]
         lines.append(f"{name}: device -> world of which arrival -> tick (the loop's share) "
                      f"p50 {q['p50']:.0f} us, p99 {q['p99']:.0f} us")
-        if m["p50"] > 0:
-            lines.append(f"{name}: tick work p50 {w['p50'] / m['p50']:.1f}x, p99 "
-                         f"{w['p99'] / m['p50']:.1f}x the bare mj_step p50 of the same ticks")
+        x = r["work_per_mj_step"]
+        lines.append(f"{name}: tick work p50 {x['p50']:.1f}x the bare mj_step p50, p99 "
+                     f"{x['p99']:.1f}x the mj_step p99, of the same ticks (target 5x, 15x); "
+                     f"work max {w['max']:.0f} us")
     for name in ("idle", "rendering"):
         e = extra.get(name)
         if e:

@@ -463,7 +463,7 @@ class Router:
                      state: CharacterState | Kinematics) -> tuple | None:
         """(route, character, force, point, torque) in the world, or None (nothing acting);
         whether it is finite is checked on the sum (:meth:`apply`)."""
-        if not (np.count_nonzero(f) or (self.use_torque[i] and np.count_nonzero(t0))):
+        if not (f.any() or (self.use_torque[i] and t0.any())):
             return None
         ci = h.char
         rot = state.rot[ci]

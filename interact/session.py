@@ -501,8 +501,7 @@ class Session:
         if applied is not None:
             self.applied = applied
             if rec is not None:
-                for row in channels.applied.rows(applied, tick, t_loop):
-                    rec.add_row(APPLIED, t_loop_ns, row)
+                rec.add_rows(APPLIED, t_loop_ns, channels.applied.rows(applied, tick, t_loop))
         if self.steps % state_every == 0 and rec is not None:
             rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop,
                                                              world.contacts()))

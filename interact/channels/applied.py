@@ -61,7 +61,9 @@ def rows(a: Applied, tick: int, t: float) -> list[tuple]:
     out = []
     dt = a.dt
     route_f, route_p = a.route_force.tolist(), a.route_point.tolist()
-    for i in np.flatnonzero(a.route_active).tolist():
+    for i, active in enumerate(a.route_active.tolist()):
+        if not active:
+            continue
         f = route_f[i]
         out.append((tick, t, ROUTE, i, int(a.route_character[i]), *f, *route_p[i], *_ZERO,
                     f[0] * dt, f[1] * dt, f[2] * dt))

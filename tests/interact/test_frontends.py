@@ -64,8 +64,11 @@ def test_bench_loop_json(repo):
     for run in result.values():
         assert set(run) == {"period_us", "lateness_us", "overruns", "dropped",
                             "device_latency_us", "arrival_to_tick_us", "tick_work_us",
-                            "mujoco_step_us"}
+                            "mujoco_step_us", "work_per_mj_step"}
         assert 0 < run["mujoco_step_us"]["p50"] <= run["tick_work_us"]["p50"]
+        w, m, x = run["tick_work_us"], run["mujoco_step_us"], run["work_per_mj_step"]
+        assert w["p50"] <= w["p99"] <= w["max"]
+        assert x == {k: round(w[k] / m[k], 1) for k in ("p50", "p99")}  # each its own
         assert set(run["period_us"]) == {"p50", "p99", "max"}
         assert set(run["lateness_us"]) == {"p99"}
         assert set(run["device_latency_us"]) == {"p50", "p99"}
