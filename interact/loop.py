@@ -36,7 +36,7 @@ PR_SET_TIMERSLACK = 29
 DEFAULT_SPIN_US = 200.0
 DEFAULT_MAX_CATCHUP = 10
 SWITCH_INTERVAL_S = 5e-4
-IDLE_SLACK_NS = 400_000  # slack before the spin that a collection may use (one takes < 0.2 ms)
+IDLE_SLACK_NS = 300_000  # slack before the spin that a collection needs (one takes ~0.05 ms)
 OVERDUE = 16  # a collection this many thresholds late runs even without the slack
 RING = 1 << 17  # ticks of lateness/period kept for percentiles (131 s at 1 kHz)
 
@@ -91,15 +91,17 @@ class Collector:
     before it sleeps) instead of wherever an allocation trips it, in the middle of a tick.
 
     Left to itself the collector stopped ticks for 0.6–1.2 ms twice a second (its middle
-    generation) and for 18 ms now and then (the oldest, scanning the world, MuJoCo's wrappers
-    and numba's dispatchers built after :class:`Realtime` froze what existed). In the ``with``
-    block: what exists is collected once and frozen (never scanned again), automatic
-    collection is off, and :meth:`collect` runs the generation whose count is due, by
-    the collector's own thresholds: the same collections, at a time the loop chooses.
+    generation) and for 0.1 s once a minute (the oldest, scanning the recording's chunk
+    index and everything else the session keeps). In the ``with`` block: what exists is
+    collected once and frozen (never scanned again), automatic collection is off, and
+    :meth:`collect` runs a young collection when its threshold is reached, then freezes what
+    survived it: every collection scans only what the ticks allocated since the last one
+    (~0.05 ms), the cycles among it are freed, and what lives on is the session's state.
+    (A cycle that dies after surviving a collection waits for the end of the session.)
     """
 
     def __init__(self) -> None:
-        self.collections = [0, 0, 0]  # per generation, while in the block
+        self.collections = 0  # young collections in the block
         self._was_enabled = True
 
     def __enter__(self) -> Collector:
@@ -114,19 +116,15 @@ class Collector:
             gc.enable()
 
     def collect(self, slack_ns: int) -> None:
-        """Collect the oldest generation that is due (if the youngest is), as the automatic
-        collector would have on its next allocation: when ``slack_ns`` (time left before the
-        pacer's spin) leaves room for it, or when it is long overdue (a loop that never has
-        the slack still frees its cycles)."""
-        counts, limits = gc.get_count(), gc.get_threshold()
-        if counts[0] < limits[0] or (slack_ns < IDLE_SLACK_NS
-                                     and counts[0] < OVERDUE * limits[0]):
+        """A young collection when the allocations since the last reach the collector's
+        threshold and ``slack_ns`` (time left before the pacer's spin) leaves room for it,
+        or when it is long overdue (a loop that never has the slack still frees its cycles)."""
+        count, limit = gc.get_count()[0], gc.get_threshold()[0]
+        if count < limit or (slack_ns < IDLE_SLACK_NS and count < OVERDUE * limit):
             return
-        gen = 0
-        if counts[1] >= limits[1]:
-            gen = 2 if counts[2] >= limits[2] else 1
-        gc.collect(gen)
-        self.collections[gen] += 1
+        gc.collect(0)
+        gc.freeze()
+        self.collections += 1
 
 
 @dataclass

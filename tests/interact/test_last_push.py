@@ -200,3 +200,30 @@ def test_p_in_the_window_replays_the_last_push(cfg, display):
         result = proc.stop()
         proc.close()
     assert press is not None and result is not None and result.error is None
+
+
+def test_a_push_longer_than_a_block_of_the_tape_reads_back_as_applied():
+    """The last push is kept in blocks of preallocated rows: every tick of a push spanning
+    several blocks reads back as the router applied it (characters pushed, their force,
+    point and couple), none from the block before."""
+    from interact.last_push import _Tape
+    from interact.router import Applied
+
+    tape, ticks = _Tape(3), []
+    rng = np.random.default_rng(5)
+    for k in range(2 * _Tape.BLOCK + 7):
+        w = rng.normal(size=(3, 3, 3))
+        w[:, k % 3] = 0.0  # one character not pushed in each tick
+        a = Applied(route_force=np.zeros((1, 3)), route_point=np.zeros((1, 3)),
+                    route_active=np.zeros(1, bool), route_character=np.zeros(1, np.int64),
+                    force=w[0], point=w[1], torque=w[2], dt=0.001)
+        tape.append(a)
+        ticks.append(w)
+    assert len(tape) == 2 * _Tape.BLOCK + 7
+    for k in (0, _Tape.BLOCK - 1, _Tape.BLOCK, 2 * _Tape.BLOCK + 6):
+        ids, force, point, torque = tape[k]
+        pushed = [c for c in range(3) if c != k % 3]
+        assert ids.tolist() == pushed
+        assert np.array_equal(force, ticks[k][0][pushed])
+        assert np.array_equal(point, ticks[k][1][pushed])
+        assert np.array_equal(torque, ticks[k][2][pushed])

@@ -266,3 +266,28 @@ def test_route_parsing():
             Route.from_mapping(bad, "--device 'x'", 2)
     with pytest.raises(ConfigError, match="not key=value"):
         split_fragment("mock://sine#character")
+
+
+def test_samples_before_the_loop_started_integrate_alike_on_either_clock(cfg):
+    """A device delivers before the first tick (it opens before the loop starts). Live, the
+    stamps are absolute (perf_counter_ns); a replay feeds them relative to the start. With
+    the router's clock started at each one's t0 the first steps get the same impulses, to
+    the bit (before, the live first step integrated from the last stamp, the replay's
+    from 0)."""
+    t0_live = 123_456_789_000
+    out = []
+    for t0 in (t0_live, 0):
+        router = Router(cfg.character, 1, [Route()], ["world"], 0.001)
+        router.start(t0)
+        w = _WorldInputs(1)
+        st = _state()
+        # 30 ms of 100 N samples at 1 kHz, the last 2 ms before the first tick
+        router.consume(0, [_sample([0, 0, -100.0 - k], t=t0 - (30 - k) * 1_000_000 + 7)
+                           for k in range(29)])
+        forces = []
+        for _ in range(3):
+            router.apply(w, st)
+            forces.append(w.force.copy())
+        out.append(np.array(forces))
+    assert np.array_equal(out[0], out[1])
+    assert out[0][0, 0, 2] < -100 * 25  # the backlog's impulse went into the first step
