@@ -21,12 +21,17 @@ pose in S_r of :class:`sim.correspondence.Animator`):
    its place steps in.
 3. **Flinch.** A damped spring bends spine, neck and arms away from a push at once, driven by
    the force's moment about the pelvis; a weak push shows, and its side and height read.
-4. **Limits.** No joint turns faster than a person can, except just after an impact.
+4. **Limits.** No joint turns faster than a person can, except just after an impact: the
+   keyframe pose, and the grounded pose again after layer 5 (all but planted limbs, which
+   follow their locks): what the floor clamps and the letting go of locks ask at once comes
+   over a few frames.
 5. **Ground and feet.** The root (S_r as displayed) moves vertically so that the supporting part
    touches the floor: the planted feet and hands, else the lowest part of the body (of the
    trunk, when lying). A planted limb is locked where it landed (analytic two-bone IK, feet
    flat) until the keyframes or the cycle lift it, or it drifts, twists or cannot reach: then
-   it steps. Limbs that would go below the floor are lifted, and nothing is left below it.
+   it steps. A locked foot rolls heel to toe onto whichever contact comes lowest, and a last
+   pass keeps each planted contact over its place. Feet that would go below the floor turn up
+   at the ankle, limbs are lifted, and nothing is left below it.
 """
 
 from __future__ import annotations
@@ -131,7 +136,7 @@ class FeetConfig:
                                doc="a lock may hold a foot this far from the keyframes'")
     max_twist: float = setting(math.radians(35.0), min=0.0, max=180.0, degrees=True,
                                doc="a lock may hold a foot turned this far from the keyframes'")
-    plant_time: float = setting(0.06, min=0.0, min_exclusive=True, unit="s",
+    plant_time: float = setting(0.2, min=0.0, min_exclusive=True, unit="s",
                                 doc="to blend into a lock")
     release_time: float = setting(0.2, min=0.0, min_exclusive=True, unit="s",
                                   doc="to blend out when the keyframes lift the limb")
@@ -417,6 +422,9 @@ class Display:
             own |= {skel.n_joints + k for k, s in enumerate(skel.surface) if s.joint in own}
             members.append(sorted(own | set(lb.contacts)))
         self.members = members
+        # the joints a lock sets: a foot's whole leg; a hand's arm, the hand as the keyframes
+        self.limb_joints = [[lb.upper, lb.mid] + ([lb.end] if lb.kind == "foot" else [])
+                            for lb in limbs]
         limb_points = set().union(*members) if members else set()
         self.trunk = np.array([p for p in range(len(skel.point_names)) if p not in limb_points])
         # what the body may not be lowered through: the trunk and every knee and elbow (IK
@@ -468,6 +476,9 @@ class Display:
         self._speed = np.zeros((n, nl))  # the keyframe end joints' horizontal speed
         self._sole_now = np.zeros((n, nl))
         self._shown: np.ndarray | None = None  # (N, P, 3) the points as last displayed
+        self._shown_local: np.ndarray | None = None  # and the joints' rotations
+        self._shown_r: np.ndarray | None = None  # (N, L, 3, 3) and the end joints' in the world
+        self.plant_r = np.tile(np.eye(3), (n, nl, 1, 1))  # a locked end joint's when it landed
 
     def continue_from(self, other: Display) -> None:
         """Go on from where ``other`` (of another keyframe set, same characters) is: the
@@ -706,6 +717,9 @@ class Display:
             local, wr, wp = self._feet_down(local, quat, root_p, wr, wp, on_feet)
         if self.cfg.feet.enabled:
             local, wr, wp = self._hold_locks(local, quat, root_p, wr, wp)
+        local, wr, wp = self._limit_free_limbs(dt, frame.t, local, quat, root_p, wr, wp,
+                                               on_feet)
+        self._shown_r = wr[:, self.ends]
         pts = point_positions(skel, wr, wp)
         # the lowest part touches the floor: nothing below it, nothing floating above it (a
         # locked limb that reaches its lock is on the floor already)
@@ -715,6 +729,30 @@ class Display:
         self._shown = pts
         return DisplayedPose(frame.t, skel, local, quat, root_p + sink * UP,
                              wr, wp + sink[..., None] * UP, pts, planted)
+
+    def _limit_free_limbs(self, dt: float, t: float, local: np.ndarray, quat: np.ndarray,
+                          root_p: np.ndarray, world_r: np.ndarray, world_p: np.ndarray,
+                          on_feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pose as grounded turned from the last one shown no faster than
+        ``max_joint_speed``, except just after an impact and in planted limbs (they follow
+        their locks exactly): what the floor clamps and the letting go of locks ask of a
+        falling or lying body at once comes over a few frames instead."""
+        prev, self._shown_local = self._shown_local, local
+        if prev is None or not self.cfg.limits.enabled:
+            return local, world_r, world_p
+        held = np.zeros((self.n, self.skel.n_joints), dtype=bool)
+        for k, joints in enumerate(self.limb_joints):
+            held[:, joints] |= (self.mode[:, k] == PLANTED)[:, None]
+        out = self._limit(dt, t, local, prev, free=held)
+        if out is not local:
+            world_r, world_p = world_pose(self.skel, quat, root_p, out)
+            # on its feet, a hand the limit leaves in the floor is lifted out of it (not the
+            # body off its feet)
+            hands = on_feet[:, None] & ~self.is_foot[None, :]
+            out, world_r, world_p = self._clamp_limbs(out, quat, root_p, world_r, world_p,
+                                                      hands)
+        self._shown_local = out
+        return out, world_r, world_p
 
     def _support(self, free_low: np.ndarray, hard_low: np.ndarray, sole: np.ndarray
                  ) -> np.ndarray:
@@ -817,6 +855,8 @@ class Display:
                     at[seen] = self._shown[rows[seen], self.contacts[k][touch[seen]]]
                 at[:, 1] = 0.0
                 self.pivot[rows, k] = at
+                self.plant_r[rows, k] = (end_r[rows, k] if self._shown_r is None
+                                         else self._shown_r[rows, k])
                 self.plant_gap[rows, k] = (kf - at) * FLOOR
                 self.pivot_off[rows, k] = off
             self.yaw[new] = _heading(end_r[new])
@@ -919,13 +959,16 @@ class Display:
         self._start(forced, self.cfg.feet.step_time, self.cfg.feet.step_height)
 
     def _lock_turn(self, weight: np.ndarray | float) -> np.ndarray:
-        """(N, L, 3, 3) how each end joint turns under its lock: a foot from the keyframes'
-        toward flat (its locked heading) by ``weight``; a hand as the keyframes turn it."""
+        """(N, L, 3, 3) how each end joint turns under its lock: a foot toward flat (its
+        locked heading) by ``weight``, from as it was shown when it landed while planted
+        (so landing turns nothing at once), from the keyframes' while it lets go; a hand as
+        the keyframes turn it."""
         yaw = self.yaw
         flat = np.stack([np.cos(0.5 * yaw), np.zeros_like(yaw), np.sin(0.5 * yaw),
                          np.zeros_like(yaw)], axis=-1)
         w = np.broadcast_to(np.asarray(weight, float), yaw.shape)[..., None]
-        turn = rot.to_matrix(rot.slerp(rot.from_matrix(self._end_r), flat, w))
+        start = np.where((self.mode == PLANTED)[..., None, None], self.plant_r, self._end_r)
+        turn = rot.to_matrix(rot.slerp(rot.from_matrix(start), flat, w))
         return np.where(self.is_foot[None, :, None, None], turn, self._end_r)
 
     def _locked(self, turn: np.ndarray) -> np.ndarray:
@@ -968,7 +1011,8 @@ class Display:
                      quat: np.ndarray, ends: np.ndarray, which: np.ndarray) -> np.ndarray:
         """Two-bone IK of the limbs ``which`` (N, L) toward their locks, from the pose
         ``world_r``/``world_p`` on its final root; feet turn flat as they lock."""
-        rows = np.argwhere(which)
+        letgo = which & (self.mode == MOVING) & (self.arc == 0.0)
+        rows = np.argwhere(which & ~letgo)
         i, k = rows[:, 0], rows[:, 1]
         target = self._lock_targets(ends)[i, k]
         turn = self._lock_turn(self.weight)[i, k]
@@ -978,8 +1022,32 @@ class Display:
             target[j], turn[j] = self._roll(world_p[i[j], self.uppers[k[j]]], target[j],
                                             turn[j], self.pivot_off[i[j], k[j]],
                                             self._hard_reach()[k[j]])
-        return ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target,
-                        turn, self.is_foot[k])
+        out = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target,
+                       turn, self.is_foot[k])
+        if letgo.any():
+            out = self._let_go(out, world_r, world_p, ends, letgo)
+        return out
+
+    def _let_go(self, local: np.ndarray, world_r: np.ndarray, world_p: np.ndarray,
+                ends: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """Limbs ``which`` (N, L) letting go of their locks: the joints turn from the lock's
+        solution to the keyframes' by the lock's weight. (Blending the targets instead can
+        pass the end under the hip when the body has moved past the lock, folding the knee
+        shut and swinging the leg about it.)"""
+        rows = np.argwhere(which)
+        i, k = rows[:, 0], rows[:, 1]
+        skel, limbs = self.skel, self.skel.limbs
+        foot = self.is_foot[k]
+        free = ik.solve(skel, limbs, local, world_r, world_p, rows, ends[i, k],
+                        self._end_r[i, k], foot)
+        turn = self._lock_turn(self.weight)
+        held = ik.solve(skel, limbs, local, world_r, world_p, rows,
+                        self._locked(turn)[i, k], turn[i, k], foot)
+        w = self.weight[i, k][:, None]
+        out = local.copy()
+        for j in (self.uppers[k], np.array([limbs[m].mid for m in k]), self.ends[k]):
+            out[i, j] = rot.slerp(free[i, j], held[i, j], w)
+        return out
 
     def _hard_reach(self) -> np.ndarray:
         """(L,) how far each limb reaches."""
@@ -1104,16 +1172,17 @@ class Display:
         return (local, *world_pose(self.skel, quat, root_p, local))
 
     def _clamp_limbs(self, local: np.ndarray, quat: np.ndarray, root_p: np.ndarray,
-                     world_r: np.ndarray, world_p: np.ndarray
+                     world_r: np.ndarray, world_p: np.ndarray, which: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Lift every limb that reaches below the floor just onto it: first by turning its
-        foot or hand up about the ankle or wrist (:meth:`_tilt_ends`), then by its end (a toe,
-        a hand), or, where its knee or elbow is what sinks, by swinging it up about the hip or
-        shoulder. Returns the pose after."""
-        local, world_r, world_p = self._tilt_ends(local, quat, root_p, world_r, world_p)
+        """Lift every limb (of ``which`` (N, L), default all) that reaches below the floor
+        just onto it: first by turning its foot up about the ankle (:meth:`_tilt_ends`), then
+        by its end (a toe, a hand), or, where its knee or elbow is what sinks, by swinging it
+        up about the hip or shoulder. Returns the pose after."""
+        if which is None:
+            local, world_r, world_p = self._tilt_ends(local, quat, root_p, world_r, world_p)
         h = self._heights(point_positions(self.skel, world_r, world_p))
         pen = np.stack([np.maximum(0.0, -h[:, m].min(axis=1)) for m in self.members], axis=1)
-        rows = np.argwhere(pen > 1e-5)
+        rows = np.argwhere((pen > 1e-5) & (True if which is None else which))
         if len(rows) == 0:
             return local, world_r, world_p
         i, k = rows[:, 0], rows[:, 1]
@@ -1131,7 +1200,7 @@ class Display:
 _STATE = ("_t", "_prev_local", "_flinch_x", "_flinch_v", "_impact_t",
           "_acting", "mode", "weight", "progress", "duration", "arc", "pivot", "pivot_off",
           "plant_gap", "yaw", "_prev_ends", "_speed", "settled", "sole_frozen", "_drop", "_dy",
-          "_shown")
+          "_shown", "_shown_local", "_shown_r", "plant_r")
 
 
 def _subtree(skel: Skeleton, j: int) -> list[int]:

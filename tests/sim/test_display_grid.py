@@ -176,10 +176,10 @@ def test_a_weak_push_shows_at_once_its_height_readable(grid):
             assert moved >= 0.05, (GRID[i], moved)
 
 
-@pytest.mark.xfail(strict=True, reason="the IK legs (knees near full stretch, locks re-planting "
-                   "at up to 2 m/s) turn up to ~80 deg in a frame under strong pushes and ~40 "
-                   "under weak ones; the keyframe pose itself keeps the limit "
-                   "(test_the_keyframe_pose_keeps_to_the_joint_speed_limit)")
+@pytest.mark.xfail(strict=True, reason="a few frames still turn up to ~40 deg: an arm lifted "
+                   "out of the floor at once as the body rises from lying (the elbow folds), a "
+                   "knee straightening as its foot lands; 0.3 % of the strong pushes' frames, "
+                   "0.06 % of the weak pushes'")
 def test_joints_turn_no_more_than_25_degrees_a_frame(grid):
     turn = np.degrees(rot.angle_between(grid.local[1:], grid.local[:-1])).max(axis=2)
     force = np.linalg.norm(grid.force, axis=-1)
