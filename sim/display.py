@@ -718,7 +718,7 @@ class Display:
         if self.cfg.feet.enabled:
             local, wr, wp = self._hold_locks(local, quat, root_p, wr, wp)
         local, wr, wp = self._limit_free_limbs(dt, frame.t, local, quat, root_p, wr, wp,
-                                               on_feet)
+                                               on_feet & (lying < 1.0))
         self._shown_r = wr[:, self.ends]
         pts = point_positions(skel, wr, wp)
         # the lowest part touches the floor: nothing below it, nothing floating above it (a
@@ -746,8 +746,8 @@ class Display:
         out = self._limit(dt, t, local, prev, free=held)
         if out is not local:
             world_r, world_p = world_pose(self.skel, quat, root_p, out)
-            # on its feet, a hand the limit leaves in the floor is lifted out of it (not the
-            # body off its feet)
+            # on its feet (not lying), a hand the limit leaves in the floor is lifted out of
+            # it (not the body off its feet)
             hands = on_feet[:, None] & ~self.is_foot[None, :]
             out, world_r, world_p = self._clamp_limbs(out, quat, root_p, world_r, world_p,
                                                       hands)
