@@ -477,6 +477,7 @@ class Display:
         self._sole_now = np.zeros((n, nl))
         self._shown: np.ndarray | None = None  # (N, P, 3) the points as last displayed
         self._shown_local: np.ndarray | None = None  # and the joints' rotations
+        self._put_down = np.zeros((n, nl), dtype=bool)  # feet brought onto the floor, now
         self._shown_r: np.ndarray | None = None  # (N, L, 3, 3) and the end joints' in the world
         self.plant_r = np.tile(np.eye(3), (n, nl, 1, 1))  # a locked end joint's when it landed
 
@@ -713,6 +714,7 @@ class Display:
         for _ in range(CLAMP_PASSES):
             local, wr, wp = self._clamp_limbs(local, quat, root_p, wr, wp)
         on_feet = np.isin(state, (UPRIGHT, STANDING_UP))
+        self._put_down = np.zeros((self.n, self.n_limbs), dtype=bool)
         if self.feet.size and on_feet.any():
             local, wr, wp = self._feet_down(local, quat, root_p, wr, wp, on_feet)
         if self.cfg.feet.enabled:
@@ -741,8 +743,8 @@ class Display:
         if prev is None or not self.cfg.limits.enabled:
             return local, world_r, world_p
         held = np.zeros((self.n, self.skel.n_joints), dtype=bool)
-        for k, joints in enumerate(self.limb_joints):
-            held[:, joints] |= (self.mode[:, k] == PLANTED)[:, None]
+        for k, joints in enumerate(self.limb_joints):  # a foot just put down stays there too
+            held[:, joints] |= ((self.mode[:, k] == PLANTED) | self._put_down[:, k])[:, None]
         out = self._limit(dt, t, local, prev, free=held)
         if out is not local:
             world_r, world_p = world_pose(self.skel, quat, root_p, out)
@@ -1116,6 +1118,7 @@ class Display:
             return local, world_r, world_p
         i = np.flatnonzero(go)
         rows = np.column_stack([i, self.feet[low[i]]])
+        self._put_down[rows[:, 0], rows[:, 1]] = True
         target = world_p[i, self.ends[rows[:, 1]]] - lift[i, None] * UP
         local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows, target)
         world_r, world_p = world_pose(self.skel, quat, root_p, local)
