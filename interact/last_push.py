@@ -86,7 +86,7 @@ class LastPush:
         """Before the world steps, after the router handed it the live forces (``applied``;
         None: nothing acts, nor did): note a push beginning, keep its wrench, or hand the
         world the replayed wrench instead. Returns what acts."""
-        live = applied is not None and bool(applied.pushed.any())
+        live = applied is not None and applied.acts
         began = live and not self._live
         self._live = live
         if began:  # a new push, also during a replay (which it ends)

@@ -179,19 +179,17 @@ class Applied:
     torque: np.ndarray  # (N, 3) residual couple + applied sensor torques
     dt: float = 0.0
     wrench: np.ndarray | None = None  # (3, N, 3): force, point, torque stacked (their base)
+    # (N,) bool: the characters a force or a couple acts on (None: worked out from the wrench)
+    pushed: np.ndarray | None = None
+    acts: bool = False  # whether any is (set from ``pushed``)
 
     def __post_init__(self) -> None:
         if self.wrench is None:
             self.wrench = np.array([self.force, self.point, self.torque], float)
             self.force, self.point, self.torque = self.wrench
-        self._pushed: np.ndarray | None = None
-
-    @property
-    def pushed(self) -> np.ndarray:
-        """(N,) bool: the characters a force or a couple acts on (worked out once)."""
-        if self._pushed is None:
-            self._pushed = self.wrench[::2].any(axis=(0, 2))
-        return self._pushed
+        if self.pushed is None:
+            self.pushed = self.wrench[::2].any(axis=(0, 2))
+            self.acts = bool(self.pushed.any())
 
     @property
     def route_impulse(self) -> np.ndarray:
@@ -217,20 +215,20 @@ class RouteCounters:
 class _Held:
     """A route's sample, resolved: what acts, in which frame, where, from when until when."""
 
-    force: np.ndarray  # (3,) in ``frame``
-    torque: np.ndarray  # (3,)
+    force: Vec  # in ``frame`` (Python floats, as every vector here: Router.apply)
+    torque: Vec
     frame: int
-    point: np.ndarray  # (3,) S_r; replaced once ``pending`` (a world point) is attached
-    pending: np.ndarray | None
+    point: Vec  # S_r; replaced once ``pending`` (a world point) is attached
+    pending: Vec | None
     char: int
     impact: int  # mock impact index, -1 none
     t_ns: int  # when it began (its arrival, on the loop clock)
     until_ns: float  # when its hold runs out (inf: never)
-    frozen: np.ndarray | None = None  # (2, 3) heading frame of an impact, frozen at its start
+    frozen: tuple[list, list] | None = None  # an impact's heading frame, frozen at its start
     key: tuple = ()  # samples with equal keys act alike: their impulses add before the frame
 
     def __post_init__(self) -> None:
-        where = ("w", id(self)) if self.pending is not None else tuple(self.point.tolist())
+        where = ("w", id(self)) if self.pending is not None else tuple(self.point)
         self.key = self.frame, self.char, self.impact, where
 
     def acting_ns(self, a: int, b: int) -> int:
@@ -273,7 +271,7 @@ class Router:
         self.route_frame = np.array([FRAMES.index(x.frame or f) for x, f in
                                      zip(self.routes, default_frames, strict=True)], np.int64)
         self.hold_ns = [x.hold_s * 1e9 if x.hold_s > 0 else math.inf for x in self.routes]
-        self.use_torque = np.array([x.torque for x in self.routes], bool)
+        self.use_torque = [x.torque for x in self.routes]
         self.held: list[_Held | None] = [None] * r
         self.char = self.route_char.copy()  # the character each route pushes now
         self._tau = [0] * r  # ns: each route's signal is integrated up to here
@@ -382,7 +380,8 @@ class Router:
         frozen = None
         if impact >= 0 and old is not None and old.impact == impact and old.char == char:
             frozen = old.frozen  # the same impact goes on in the heading it started in
-        return _Held(force, torque, frame, point, pending, int(char), impact, t,
+        return _Held(force.tolist(), torque.tolist(), frame, point.tolist(),
+                     None if pending is None else pending.tolist(), int(char), impact, t,
                      t + self.hold_ns[i], frozen)
 
     def _integrate(self, i: int, h: _Held, a: int, b: int) -> None:
@@ -417,8 +416,10 @@ class Router:
     def apply(self, world: Any, state: CharacterState | Kinematics) -> Applied | None:
         """Hand this step its forces (each route's impulse / dt) on ``world``; None when
         nothing acts (and nothing did). ``state``: where the characters are (their ``r``,
-        ``rot`` and ``quat``; the loop passes ``world.kinematics``)."""
-        pieces: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+        ``rot`` and ``quat``; the loop passes ``world.kinematics``). The few 3-vectors of a
+        tick are Python floats until the tick's arrays are made (two numpy calls, not one
+        per vector: a numpy call costs a microsecond hot, several between sleeps)."""
+        pieces: list[tuple[int, int, Vec, Vec, Vec]] = []
         dt_ns = self.dt_ns
         for i, acc in enumerate(self._acc):
             if self.held[i] is not None:
@@ -427,72 +428,67 @@ class Router:
                 continue
             torque = self.use_torque[i]
             for parts in acc.values():
-                f = tq = _ZERO3
+                f = tq = _ZERO
                 for h, ns in parts.items():
                     if ns:
                         w = ns / dt_ns
-                        f = f + h.force * w
+                        f = _axpy(f, h.force, w)
                         if torque:
-                            tq = tq + h.torque * w
+                            tq = _axpy(tq, h.torque, w)
                 piece = self._world_piece(i, h, f, tq, state)  # h: the group's geometry
-                if piece is not None:
+                if piece is not None and self._finite(piece):
                     pieces.append(piece)
             acc.clear()
         if pieces:
             a = self._sum(state, pieces)
-            try:
-                world.hold_wrench(a.wrench)
-            except ValueError:  # a piece is not finite (rare): the others act, it is counted
-                finite = [pc for pc in pieces if self._finite(pc)]
-                if len(finite) == len(pieces):
-                    raise  # each is finite, their sum is not: no force the world can take
-                pieces = finite
-                if pieces:
-                    a = self._sum(state, pieces)
-                    world.hold_wrench(a.wrench)
-            if pieces:
-                self._world_loaded = True
-                return a
+            world.hold_wrench(a.wrench)  # each piece is finite; a sum that is not raises
+            self._world_loaded = True
+            return a
         if self._world_loaded:
             world.clear_external_forces()
             self._world_loaded = False
             return self._sum(state, [])
         return None
 
-    def _world_piece(self, i: int, h: _Held, f: np.ndarray, t0: np.ndarray,
+    def _world_piece(self, i: int, h: _Held, f: Vec, t0: Vec,
                      state: CharacterState | Kinematics) -> tuple | None:
-        """(route, character, force, point, torque) in the world, or None (nothing acting);
-        whether it is finite is checked on the sum (:meth:`apply`)."""
-        if not (f.any() or (self.use_torque[i] and t0.any())):
+        """(route, character, force, point, torque) in the world, or None (nothing acting)."""
+        if not (any(f) or (self.use_torque[i] and any(t0))):
             return None
         ci = h.char
-        rot = state.rot[ci]
+        rot, r = state.rot[ci].tolist(), state.r[ci].tolist()
         if h.pending is not None:  # attach the world point to the body where it is now
-            h.point = rot.T @ (h.pending - state.r[ci])
+            d = _sub(h.pending, r)
+            h.point = [rot[0][k] * d[0] + rot[1][k] * d[1] + rot[2][k] * d[2]
+                       for k in range(3)]  # rot.T @ d
             h.pending = None
         if h.frame == BODY:
-            f = rot @ f
-            tq = rot @ t0
+            f, tq = _rotate(rot, f), _rotate(rot, t0)
         elif h.frame == HEADING:
             if h.impact >= 0:
                 if h.frozen is None:
-                    exc, ezc = heading_frame(heading_angle(state.quat[ci:ci + 1]))
-                    h.frozen = np.array([exc[0], ezc[0]])
+                    h.frozen = self._heading(state, ci)
                 exc, ezc = h.frozen
             else:
-                e = heading_frame(heading_angle(state.quat[ci:ci + 1]))
-                exc, ezc = e[0][0], e[1][0]
-            f_xz = f[0] * exc + f[2] * ezc
-            f = f_xz + np.array([0.0, f[1], 0.0]) if f[1] else f_xz
-            tq = t0[0] * exc + t0[2] * ezc + np.array([0.0, t0[1], 0.0])
+                exc, ezc = self._heading(state, ci)
+            f = (f[0] * exc[0] + f[2] * ezc[0], f[0] * exc[1] + f[2] * ezc[1] + f[1],
+                 f[0] * exc[2] + f[2] * ezc[2])
+            tq = (t0[0] * exc[0] + t0[2] * ezc[0], t0[0] * exc[1] + t0[2] * ezc[1] + t0[1],
+                  t0[0] * exc[2] + t0[2] * ezc[2])
         else:
             tq = t0
-        return i, ci, f, state.r[ci] + rot @ h.point, tq
+        return i, ci, f, _add(r, _rotate(rot, h.point)), tq
+
+    @staticmethod
+    def _heading(state: CharacterState | Kinematics, ci: int) -> tuple[list, list]:
+        """The heading frame's x and z axes of character ``ci`` now (world frame)."""
+        exc, ezc = heading_frame(heading_angle(state.quat[ci:ci + 1]))
+        return exc[0].tolist(), ezc[0].tolist()
 
     def _finite(self, piece: tuple) -> bool:
         """Whether a piece's force, point and torque are finite (else it is counted)."""
         i, _, f, p, tq = piece
-        if math.isfinite(float(f.sum() + p.sum() + tq.sum())):
+        if math.isfinite(sum(f) + sum(p) + sum(tq)):
             return True
         self.counters[i].nonfinite += 1
         return False
@@ -503,37 +499,70 @@ class Router:
         mass exact when pieces act at different points. Every character is in it (what
         acted before and not now is zero)."""
         n, r = self.n, len(self.routes)
-        routes, wrench = np.zeros((2, r, 3)), np.zeros((3, n, 3))
-        route_f, route_p = routes
-        force, point, torque = wrench
-        ok = np.zeros(r, bool)
-        a = Applied(route_force=route_f, route_point=route_p, route_active=ok,
-                    route_character=self.char.copy(), force=force, point=point,
-                    torque=torque, dt=self.dt, wrench=wrench)
-        for i, _, f, p, _ in pieces:
-            route_f[i] = route_f[i] + f if ok[i] else f
+        route_f, route_p, ok = [_ZERO] * r, [_ZERO] * r, [False] * r
+        mine: dict[int, list[tuple]] = {}
+        for pc in pieces:
+            i, c, f, p, _ = pc
+            route_f[i] = _add(route_f[i], f) if ok[i] else f
             route_p[i] = p
             ok[i] = True
-        if len({pc[1] for pc in pieces}) == len(pieces):  # one push per character
-            for _, c, f, p, tq in pieces:
-                force[c], point[c], torque[c] = f, p, tq
-            return a
-        chars = np.array([pc[1] for pc in pieces], np.int64)
-        f_w = np.array([pc[2] for pc in pieces])
-        p_w = np.array([pc[3] for pc in pieces])
-        tq_w = np.array([pc[4] for pc in pieces])
-        np.add.at(force, chars, f_w)
-        np.add.at(torque, chars, tq_w)
-        counts = np.bincount(chars, minlength=n)
-        single = counts == 1
-        point[chars[single[chars]]] = p_w[single[chars]]
-        for c in np.flatnonzero(counts > 1).tolist():
-            # several pushes on one character: the resultant at the magnitude-weighted mean
-            # point, and the couple that makes the total torque about the centre exact
-            mine = chars == c
-            w = np.linalg.norm(f_w[mine], axis=1)
-            point[c] = (w @ p_w[mine]) / w.sum() if w.sum() > 0 else p_w[mine].mean(axis=0)
-            rc = state.r[c]
-            torque[c] += (np.cross(p_w[mine] - rc, f_w[mine]).sum(axis=0)
-                          - np.cross(point[c] - rc, force[c]))
-        return a
+            mine.setdefault(c, []).append(pc)
+        wrench, pushed = np.zeros((3, n, 3)), [False] * n
+        for c, on_c in mine.items():
+            f, p, tq = on_c[0][2:] if len(on_c) == 1 else self._resultant(state, c, on_c)
+            wrench[:, c] = f, p, tq
+            pushed[c] = any(f) or any(tq)
+        routes = np.array((route_f, route_p)).reshape(2, r, 3)
+        return Applied(route_force=routes[0], route_point=routes[1],
+                       route_active=np.array(ok, bool), route_character=self.char.copy(),
+                       force=wrench[0], point=wrench[1], torque=wrench[2], dt=self.dt,
+                       wrench=wrench, pushed=np.array(pushed, bool), acts=any(pushed))
+
+    @staticmethod
+    def _resultant(state: CharacterState | Kinematics, c: int,
+                   on_c: list[tuple]) -> tuple[Vec, Vec, Vec]:
+        """Several pushes on character ``c``: the resultant at the magnitude-weighted mean
+        point, and the couple that makes the total torque about the centre exact."""
+        rc = state.r[c].tolist()
+        force = torque = couple = wp = _ZERO
+        weight = 0.0
+        for _, _, f, p, tq in on_c:
+            force, torque = _add(force, f), _add(torque, tq)
+            w = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+            weight += w
+            wp = _axpy(wp, p, w)
+            couple = _add(couple, _cross(_sub(p, rc), f))
+        if weight > 0:
+            point = [x / weight for x in wp]
+        else:
+            point = [sum(pc[3][k] for pc in on_c) / len(on_c) for k in range(3)]
+        return force, point, _add(torque, _sub(couple, _cross(_sub(point, rc), force)))
+
+
+Vec = Sequence[float]  # a 3-vector as Python floats (the router's per-tick arithmetic)
+_ZERO = (0.0, 0.0, 0.0)
+
+
+def _add(a: Vec, b: Vec) -> Vec:
+    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
+
+
+def _sub(a: Vec, b: Vec) -> Vec:
+    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
+
+
+def _axpy(a: Vec, b: Vec, w: float) -> Vec:
+    """a + b w."""
+    return a[0] + b[0] * w, a[1] + b[1] * w, a[2] + b[2] * w
+
+
+def _rotate(m: list[list[float]], v: Vec) -> Vec:
+    """m @ v for a 3x3 matrix given as rows."""
+    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
+
+
+def _cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0])

@@ -218,7 +218,9 @@ class World:
         characters in one call (the router's, every tick), refused if not finite."""
         if not math.isfinite(float(wrench.sum())):
             raise ValueError("external force, point or torque is not finite")
-        self.held_force[:], self.held_point[:], self.held_torque[:] = wrench
+        self.held_force[:] = wrench[0]  # (indexing, not unpacking: a third less per tick)
+        self.held_point[:] = wrench[1]
+        self.held_torque[:] = wrench[2]
 
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0

@@ -106,6 +106,34 @@ def test_frames_and_body_points(cfg):
     np.testing.assert_allclose(w.point[2], st.r[2])  # default: the centre of mass
 
 
+def test_sensor_torque_turns_with_its_frame(cfg):
+    """A route with ``torque`` applies the sensor's torque as a couple, turned like its
+    force (body: R t; heading: about the heading frame's axes), at the route's point."""
+    routes = [Route(frame="body", torque=True, point=(0.05, 0.1, -0.1)),
+              Route(character=1, frame="heading", torque=True)]
+    router = Router(cfg.character, 2, routes, ["world", "world"], DT)
+    w = _WorldInputs(2)
+    st = _state(2, heading_deg=40.0)
+    f, tq = np.array([3.0, -1.0, 2.0]), np.array([0.5, 0.25, -0.75])
+    for i in range(2):
+        router.consume(i, [ForceSample(t_arrival_ns=0, force=f, torque=tq)])
+    a = router.apply(w, st)
+    rot = st.rot[0]
+    np.testing.assert_allclose(w.force[0], rot @ f, atol=1e-12)
+    np.testing.assert_allclose(w.torque[0], rot @ tq, atol=1e-12)
+    np.testing.assert_allclose(w.point[0], st.r[0] + rot @ [0.05, 0.1, -0.1], atol=1e-12)
+    # heading frame: x and z turn with the heading (here the whole rotation), y stays up
+    np.testing.assert_allclose(w.force[1], rot @ f, atol=1e-12)
+    np.testing.assert_allclose(w.torque[1], rot @ tq, atol=1e-12)
+    np.testing.assert_allclose(a.route_force, [rot @ f, rot @ f], atol=1e-12)
+    assert a.route_active.tolist() == [True, True] and a.pushed.tolist() == [True, True]
+    assert a.acts
+    router.release(0)
+    router.release(1)
+    a = router.apply(w, st)  # the tick after: nothing acts, and the record says so
+    assert not a.acts and not a.pushed.any() and not a.route_active.any()
+
+
 def test_sample_extras_pick_character_point_and_frame(cfg):
     router = Router(cfg.character, 2, [Route()], ["world"], DT)
     w = _WorldInputs(2)
