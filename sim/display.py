@@ -567,7 +567,7 @@ class Display:
         self._prev_local = local
         if not cfg.ground.enabled:
             return self._pose(frame.t, local, quat, r, np.zeros((self.n, self.n_limbs), bool))
-        return self._ground(dt, frame, state, b, local, quat, r, rest)
+        return self._ground(dt, frame, state, b, local, quat, r, rest, edited)
 
     def _pose(self, t: float, local: np.ndarray, quat: np.ndarray, r: np.ndarray,
               planted: np.ndarray) -> DisplayedPose:
@@ -666,7 +666,7 @@ class Display:
 
     def _ground(self, dt: float, frame: BodyFrame, state: np.ndarray, b: np.ndarray,
                 local: np.ndarray, quat: np.ndarray, r: np.ndarray,
-                rest: np.ndarray | None) -> DisplayedPose:
+                rest: np.ndarray | None, edited: np.ndarray | None = None) -> DisplayedPose:
         g = self.cfg.ground
         skel = self.skel
         wr, wp = world_pose(skel, quat, r, local)
@@ -720,7 +720,7 @@ class Display:
         if self.cfg.feet.enabled:
             local, wr, wp = self._hold_locks(local, quat, root_p, wr, wp)
         local, wr, wp = self._limit_free_limbs(dt, frame.t, local, quat, root_p, wr, wp,
-                                               on_feet & (lying < 1.0))
+                                               on_feet & (lying < 1.0), edited)
         self._shown_r = wr[:, self.ends]
         pts = point_positions(skel, wr, wp)
         # the lowest part touches the floor: nothing below it, nothing floating above it (a
@@ -734,15 +734,19 @@ class Display:
 
     def _limit_free_limbs(self, dt: float, t: float, local: np.ndarray, quat: np.ndarray,
                           root_p: np.ndarray, world_r: np.ndarray, world_p: np.ndarray,
-                          on_feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                          on_feet: np.ndarray, edited: np.ndarray | None
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pose as grounded turned from the last one shown no faster than
-        ``max_joint_speed``, except just after an impact and in planted limbs (they follow
-        their locks exactly): what the floor clamps and the letting go of locks ask of a
-        falling or lying body at once comes over a few frames instead."""
+        ``max_joint_speed``, except just after an impact, in planted limbs (they follow
+        their locks exactly), a foot just put down and the joints ``edited`` (N, J) by a
+        reloaded set: what the floor clamps and the letting go of locks ask of a falling or
+        lying body at once comes over a few frames instead. ``on_feet`` (N,): characters
+        whose hands the limit leaves in the floor are lifted out of it."""
         prev, self._shown_local = self._shown_local, local
         if prev is None or not self.cfg.limits.enabled:
             return local, world_r, world_p
-        held = np.zeros((self.n, self.skel.n_joints), dtype=bool)
+        held = np.zeros((self.n, self.skel.n_joints), dtype=bool) if edited is None else (
+            edited.copy())  # what a reloaded set changes shows at once here too
         for k, joints in enumerate(self.limb_joints):  # a foot just put down stays there too
             held[:, joints] |= ((self.mode[:, k] == PLANTED) | self._put_down[:, k])[:, None]
         out = self._limit(dt, t, local, prev, free=held)
