@@ -204,6 +204,8 @@ class SampleQueue:
         self._ready.set()
 
     def get_all(self) -> list[Sample]:
+        if not self._dq:  # most ticks: nothing arrived, no lock to take (get re-checks)
+            return []
         with self._lock:
             out = list(self._dq)
             self._dq.clear()

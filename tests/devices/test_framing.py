@@ -102,3 +102,22 @@ def test_crc_rows_agree_on_the_scalar_and_the_vector_path():
         expected = [scalar(r.tobytes()) for r in rows]
         assert rows_fn(rows).tolist() == expected  # 12 rows: vector steps
         assert [int(rows_fn(rows[i:i + 1])[0]) for i in range(12)] == expected  # one by one
+
+
+def test_sample_queue_an_empty_poll_takes_no_lock_and_loses_nothing():
+    """get_all of an empty queue returns at once (the loop's usual tick); what is put
+    after it, even with the ready flag left set, is taken by the next call, and get()
+    waits for nothing on a stale flag."""
+    from devices.base import SampleQueue
+    from devices.samples import ForceSample
+
+    q = SampleQueue(4, Counters())
+    with q._lock:  # held by a reader: an empty poll does not wait for it
+        assert q.get_all() == []
+    s = ForceSample(t_arrival_ns=1, force=np.ones(3))
+    q.put_many([s])
+    assert q.get_all() == [s] and q.get_all() == []
+    q._ready.set()  # stale: set, with nothing queued
+    assert q.get(0.0) is None
+    q.put_many([s, s])
+    assert q.get(0.0) is s and q.get_all() == [s]
