@@ -39,6 +39,7 @@ from devices.errors import DeviceNotFound, Disconnected, HandshakeError
 from devices.samples import Sample
 
 MM = 1e-3
+ZERO_WAIT = 0.5  # s closing waits for the servo to render a zero before stopping it
 
 
 class TouchDevice(Device):
@@ -76,6 +77,7 @@ class TouchDevice(Device):
         self._states: collections.deque[tuple[int, np.ndarray, np.ndarray, int]] = (
             collections.deque(maxlen=1000))
         self._ready = threading.Event()
+        self._zeroed = threading.Event()  # a servo tick rendered a zero force
         self._last_tick = time.monotonic()
 
     # ------------------------------------------------------------------ connection
@@ -134,6 +136,10 @@ class TouchDevice(Device):
         self._handle = None
         if sdk is None or handle is None:
             return
+        with self._force_lock:  # the last force the servo renders is a zero
+            self._force = (0.0, 0.0, 0.0)
+            self._zeroed.clear()
+        self._zeroed.wait(ZERO_WAIT)  # not at all if the device is gone
         with contextlib.suppress(Exception):  # the device may be gone already
             sdk.hd.stop_scheduler()
         with contextlib.suppress(Exception):
@@ -147,7 +153,11 @@ class TouchDevice(Device):
         pos = np.array([m[3][0], m[3][1], m[3][2]]) * MM
         vel = np.array(list(hd._get_doublev(hd.HD_CURRENT_VELOCITY, ctypes.c_double * 3))) * MM
         buttons = int(hd.get_buttons())
-        hd.set_force(list(self._force))
+        with self._force_lock:  # read and rendered as one step: closing cannot come between
+            force = self._force
+            hd.set_force(list(force))
+            if not any(force):
+                self._zeroed.set()
         self._states.append((self.clock.now_ns(), pos, vel, buttons))
         self._ready.set()
 

@@ -163,8 +163,11 @@ def test_the_paced_loop_collects_garbage_in_its_slack_never_inside_a_tick(cfg):
             while f is not None:
                 names.add(f.f_code.co_qualname)
                 f = f.f_back
+            # "other": an automatic collection (the collector on) before the loop's first
+            # tick or as the session closes after its last, never one run while it is off
             where.append("wait" if "Pacer.wait" in names else
-                         "tick" if "Session._tick" in names else "other")
+                         "tick" if "Session._tick" in names else
+                         "other" if gc.isenabled() else "other, while off")
 
     def hook(session) -> None:
         seen["running"] = True
@@ -181,5 +184,5 @@ def test_the_paced_loop_collects_garbage_in_its_slack_never_inside_a_tick(cfg):
     finally:
         gc.callbacks.remove(on_collect)
     assert not seen["enabled"] and gc.isenabled()
-    assert where and set(where) == {"wait"}, where
+    assert "wait" in where and set(where) <= {"wait", "other"}, where
     assert seen["freed_while_running"] > 0
