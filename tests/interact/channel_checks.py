@@ -1,6 +1,6 @@
 """Checks that any recording test can run: every message of every channel against the schema
-the channel module owns (and that the file carries), also in a file cut short. A batch of
-rows counts each message it holds."""
+the channel module owns (and that the file carries), also in a file cut short (a batch of
+rows counts each message it holds); and a recording's inputs run again into a new file."""
 
 from __future__ import annotations
 
@@ -12,7 +12,10 @@ from mcap.records import Channel, Message, Schema
 
 from interact.channels import SCHEMA_ENCODING, channel_of
 from interact.channels.base import JSON, ROWS_KEY
-from interact.recorder import iter_records
+from interact.recorder import Recording, iter_records, read_recording
+from interact.replay import plan_from_mcap
+from interact.session import run_session
+from interact.session_config import SessionOptions
 
 
 def validate_recording(path: Path) -> dict[str, int]:
@@ -56,3 +59,14 @@ def schemas_in_file(path: Path) -> dict[str, dict]:
             schema.pop(ROWS_KEY, None)
             out[rec.topic] = schema
     return out
+
+
+def rerecorded(path: Path, out: Path) -> Recording:
+    """The recording at ``path`` replayed as fast as possible on the simulated clock (its
+    config, devices, ticks and commands) and recorded again to ``out``."""
+    plan = plan_from_mcap(path)
+    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
+                               devices=plan.devices, clock="sim", speed=None,
+                               max_ticks=plan.ticks, record=str(out),
+                               commands_at=plan.commands_at))
+    return read_recording(out)

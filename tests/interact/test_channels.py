@@ -21,7 +21,7 @@ from interact.session_config import SessionOptions
 from interact.trajectories import trajectory_from_recording
 from sim.contacts import CONTACT_SLOTS, Contacts
 from sim.state import BEHAVIOR_NAMES, STATE_NAMES, CharacterState
-from tests.interact.channel_checks import validate_recording
+from tests.interact.channel_checks import rerecorded, validate_recording
 
 OLD = Path(__file__).parent / "data" / "recorded_before_channels.mcap"
 OLD_COUNTS = {"/devices/0/samples": 300, "/devices/1/samples": 300, "/forces/applied": 101,
@@ -88,11 +88,7 @@ def test_the_old_recording_replays_its_inputs_identically(tmp_path):
     plan = plan_from_mcap(OLD)
     assert plan.ticks == 1200 and plan.commands_at == [(500, "pause"), (560, "resume")]
     again = tmp_path / "again.mcap"
-    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
-                               devices=plan.devices, clock="sim", speed=None,
-                               max_ticks=plan.ticks, record=str(again),
-                               commands_at=plan.commands_at))
-    a, b = read_recording(OLD), read_recording(again)
+    a, b = read_recording(OLD), rerecorded(OLD, again)
     for topic in ("/devices/0/samples", "/devices/1/samples"):
         assert a.topic(topic) == b.topic(topic), topic
     # /forces/applied now also says the impulse of each entry (force x dt), the samples

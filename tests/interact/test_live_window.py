@@ -21,9 +21,8 @@ from interact.frontend import (
 )
 from interact.process import SessionProcess
 from interact.recorder import read_recording
-from interact.replay import plan_from_mcap
-from interact.session import run_session
 from interact.session_config import SessionOptions
+from tests.interact.channel_checks import rerecorded
 
 FAST_IMPACTS = "mock://random-impacts?start=0.2&interval=0.5&seed=4"  # the key's, sooner
 
@@ -100,16 +99,10 @@ def test_the_impacts_key_runs_the_papers_experiment_on_the_live_character(tmp_pa
     assert round(hits[0]["extras"]["magnitude"]) in mags and all(r["character"] == 0
                                                                  for r in pushed)
     # and the recording replays: the same key presses, the same impacts, the same motion
-    plan = plan_from_mcap(rec)
-    again = tmp_path / "again.mcap"
-    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
-                               devices=plan.devices, clock="sim", speed=None,
-                               max_ticks=plan.ticks, record=str(again),
-                               commands_at=plan.commands_at))
     def states(recording):  # by tick: ``t`` is wall time in the live session
         return {m["tick"]: m["characters"] for m in recording.topic("/characters/state")}
 
-    assert states(got) == states(read_recording(again)) and len(states(got)) > 0
+    assert states(got) == states(rerecorded(rec, tmp_path / "again.mcap")) and len(states(got)) > 0
 
 
 def test_the_overlay_shows_the_live_sessions_contacts_and_the_o_key_hides_it(cfg, display):

@@ -14,8 +14,9 @@ from interact.channels import applied, samples
 from interact.rate import RATES, TickCost, advice, auto_rate, measure_tick_cost
 from interact.recorder import read_recording
 from interact.replay import plan_from_mcap
-from interact.session import Session, run_session
+from interact.session import Session
 from interact.session_config import DeviceEntry, SessionOptions
+from tests.interact.channel_checks import rerecorded
 
 PUSH = "mock://impacts?t=0.3&magnitude=200&duration=0.2"  # 40 N s on the chest
 
@@ -58,13 +59,7 @@ def test_impulse_is_conserved_when_30_percent_of_ticks_stall(tmp_path, cfg):
     assert len(ticks) < 200  # fewer ticks than samples carried the push
     assert abs(np.linalg.norm(world) - device) <= 0.01 * device
     # and the world moved with it: the replay of this stalled session is bit-identical
-    plan = plan_from_mcap(rec_path)
-    again = tmp_path / "again.mcap"
-    run_session(SessionOptions(sim=plan.cfg, n_characters=plan.n_characters,
-                               devices=plan.devices, clock="sim", speed=None,
-                               max_ticks=plan.ticks, record=str(again),
-                               commands_at=plan.commands_at))
-    a, b = rec, read_recording(again)
+    a, b = rec, rerecorded(rec_path, tmp_path / "again.mcap")
     for topic in ("/characters/state", "/forces/applied"):  # t: the live loop's wall time
         assert [{**m, "t": 0} for m in a.topic(topic)] == \
             [{**m, "t": 0} for m in b.topic(topic)], topic

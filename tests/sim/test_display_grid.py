@@ -110,13 +110,21 @@ def test_no_foot_floats_while_upright_or_standing_up(grid):
     assert worst.max() <= 0.01, (GRID[int(worst.argmax())], worst.max())
 
 
+def _feet(grid: Grid) -> list[int]:
+    return [k for k, lb in enumerate(grid.space.kset.skeleton.limbs) if lb.kind == "foot"]
+
+
+def _stance_slides(grid: Grid, force: str) -> list[float]:
+    """How far each planted foot slid over each stance phase, under ``force``'s pushes."""
+    limbs = grid.space.kset.skeleton.limbs
+    return [s for i in grid.where(force, 1.0) + grid.where(force, 0.0) for k in _feet(grid)
+            for s in _slides(grid.points[:, i, list(limbs[k].contacts)],
+                             grid.planted[:, i, k])]
+
+
 def test_planted_feet_stick_and_carry_the_walk(grid):
-    skel = grid.space.kset.skeleton
-    feet = [k for k, lb in enumerate(skel.limbs) if lb.kind == "foot"]
-    weak = grid.where("weak", 1.0) + grid.where("weak", 0.0)
-    slides = [s for i in weak for k in feet
-              for s in _slides(grid.points[:, i, list(skel.limbs[k].contacts)],
-                               grid.planted[:, i, k])]
+    feet = _feet(grid)
+    slides = _stance_slides(grid, "weak")
     assert len(slides) > 50 and np.percentile(slides, 95) <= 0.02
     walking = (grid.state == "upright") & (grid.speed > 0.15)
     assert walking.any(axis=0).sum() >= 30  # nearly every push makes it step
@@ -125,13 +133,7 @@ def test_planted_feet_stick_and_carry_the_walk(grid):
 
 
 def test_planted_feet_stick_under_the_strong_pushes_too(grid):
-    skel = grid.space.kset.skeleton
-    feet = [k for k, lb in enumerate(skel.limbs) if lb.kind == "foot"]
-    strong = grid.where("strong", 1.0) + grid.where("strong", 0.0)
-    slides = [s for i in strong for k in feet
-              for s in _slides(grid.points[:, i, list(skel.limbs[k].contacts)],
-                               grid.planted[:, i, k])]
-    assert np.percentile(slides, 95) <= 0.02
+    assert np.percentile(_stance_slides(grid, "strong"), 95) <= 0.02
 
 
 def test_at_rest_it_stands_on_a_standing_keyframe(grid):
