@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
+import subprocess
+import sys
 import tempfile
 from typing import Any
 
@@ -52,12 +55,55 @@ def compile_for(kernel: Any, args: tuple, strided: tuple[int, ...] = ()) -> None
     """Compile ``kernel`` for the types of ``args`` (or load it from the disk cache) without
     calling it, and for the same with the arrays at ``strided`` strided (a view whose layout
     numba types by its length: contiguous at 0 or 1 rows). A world does so when it is built,
-    so that no step (no live tick) waits for the compiler (seconds) or the cache (ms)."""
-    types = [numba.typeof(a) for a in args]
-    kernel.compile(tuple(types))
+    so that no step (no live tick) waits for the compiler (seconds) or the cache (ms).
+
+    What the cache lacks is compiled in a child process first, then loaded from the cache
+    here: compiling leaves ~60 MB of the compiler's objects behind in the process that ran
+    it (a replay peaked at 245 MB on a cold cache, 190 MB on a warm one), loading does not."""
+    types = tuple(numba.typeof(a) for a in args)
+    sigs = [types]
     if strided:
-        kernel.compile(tuple(t.copy(layout="A") if i in strided else t
-                             for i, t in enumerate(types)))
+        sigs.append(tuple(t.copy(layout="A") if i in strided else t
+                          for i, t in enumerate(types)))
+    missing = [s for s in sigs if not _on_disk(kernel, s)]
+    if missing:
+        _compile_in_child(kernel, missing)
+    for sig in sigs:
+        kernel.compile(sig)
+
+
+def _on_disk(kernel: Any, sig: tuple) -> bool:
+    """Whether numba's disk cache holds ``kernel`` for ``sig`` (its index, read as
+    ``Dispatcher.compile`` reads it before compiling). An unknown numba that lacks these
+    internals reads as "yes": the kernel is then compiled here, as numba always would."""
+    try:
+        cache = kernel._cache
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except AttributeError:
+        return True
+
+
+def _compile_in_child(kernel: Any, sigs: list[tuple]) -> None:
+    """Compile ``kernel`` for ``sigs`` in a child Python that writes them to the disk cache
+    (the same directory as this process's) and exits. If it fails, nothing is lost: the
+    caller compiles in-process as before."""
+    request = pickle.dumps((sys.path, kernel.__module__, kernel.__name__, sigs))
+    env = dict(os.environ)
+    if numba.config.CACHE_DIR:
+        env["NUMBA_CACHE_DIR"] = numba.config.CACHE_DIR
+    code = ("import pickle, sys\n"
+            "path, module, name, sigs = pickle.load(sys.stdin.buffer)\n"
+            "sys.path[:] = path\n"
+            "import importlib\n"
+            "kernel = getattr(importlib.import_module(module), name)\n"
+            "for sig in sigs:\n"
+            "    kernel.compile(sig)\n")
+    try:
+        subprocess.run([sys.executable, "-c", code], input=request, env=env, timeout=900,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+    except (OSError, subprocess.SubprocessError):
+        pass
 
 
 # -- the physics reading: one row per character, refreshed after every physics step ----------------

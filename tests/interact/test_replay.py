@@ -178,9 +178,10 @@ def test_a_long_csv_log_replays_in_bounded_memory(tmp_path):
     """Issue 12: a 1 M-row log took 1.45 GB (10 M rows 13.9 GB): every row became a dict
     before anything ran. Now the log is streamed: 150,000 rows (1.5 s at 100 kHz, every one
     delivered to the session) peak within a few MB of what a 1,000-row log takes (the old
-    reader took ~220 MB more for these rows). The base itself is ~185-215 MB (numba's
-    compiler, loaded with the world's kernels, ~120 MB of it; how much varies with the state
-    of its cache), so the whole is bounded loosely and the rows' share tightly."""
+    reader took ~220 MB more for these rows). The base is ~190 MB (numba's runtime, loaded
+    with the world's kernels, ~110 MB of it, two thirds of that LLVM's code paged in), cold
+    cache or warm since the kernels compile in a child: 215 MB lies between the 197 MB these
+    rows peak at and the 245 MB a replay that compiled in-process did."""
     peaks = []
     for rows in (1_000, 150_000):
         _write_log(tmp_path / "log.csv", rows, 1e-5)
@@ -189,7 +190,7 @@ def test_a_long_csv_log_replays_in_bounded_memory(tmp_path):
         assert rc == 0
         peaks.append(peak)
     assert peaks[1] - peaks[0] < 30, peaks
-    assert peaks[1] < 256, peaks
+    assert peaks[1] < 215, peaks
 
 
 def test_a_replay_reads_only_the_rows_it_replays(tmp_path, capsys):

@@ -144,6 +144,23 @@ def test_a_world_is_built_with_its_kernels_compiled_so_its_first_step_compiles_n
     assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
 
 
+def test_what_the_cache_lacks_is_compiled_in_a_child_and_only_loaded_here(tmp_path):
+    """Compiling leaves the compiler's objects behind in its process (a cold replay peaked at
+    245 MB, a warm one at 190): on a cold cache the kernel is compiled by a child that fills
+    the cache, and this process only loads it (a cache hit, no miss). Checked in a fresh
+    process on an empty cache directory, with a small kernel."""
+    code = ("from sim import kernels\n"
+            "kernels.compile_for(kernels._clip1, (1.0,))\n"
+            "s = kernels._clip1.stats\n"
+            "print(sum(s.cache_hits.values()), sum(s.cache_misses.values()))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=300, cwd=Path(__file__).resolve().parents[2],
+                       env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["1", "0"]
+    assert list(tmp_path.rglob("kernels._clip1-*.nbi"))
+
+
 @pytest.mark.skipif(not hasattr(os, "geteuid") or os.geteuid() != 0 or not shutil.which("setpriv"),
                     reason="needs root to run the world as a user who can write no cache")
 def test_a_user_who_can_write_no_cache_still_gets_a_compiled_world():
