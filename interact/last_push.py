@@ -29,16 +29,18 @@ MAX_PUSH_S = 10.0  # s of wrenches kept: a sensor that never reads zero is not o
 
 
 class _Tape:
-    """The wrenches of a push, one per tick: each character's force, point and couple and
-    whether it was pushed, in blocks of preallocated arrays. A tick appends three row
-    copies (no object per tick for the collector to scan), and a new push lets go of a few
-    blocks, not of ten seconds of small arrays (a stall of milliseconds in the tick)."""
+    """The wrenches of a push, one per tick: what the router applied (its flat array: each
+    character's force, point, couple and whether it was pushed), in blocks of preallocated
+    rows. A tick appends one row copy (no object per tick for the collector to scan), and a
+    new push lets go of a few blocks, not of ten seconds of small arrays (a stall of
+    milliseconds in the tick)."""
 
     BLOCK = 1000  # ticks per block
 
-    def __init__(self, n: int) -> None:
+    def __init__(self, n: int, n_routes: int) -> None:
         self.n = n
-        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []  # (B, 3, n, 3), (B, n) bool
+        self.n_routes = n_routes
+        self._blocks: list[np.ndarray] = []  # (B, applied_size)
         self._len = 0
 
     def __len__(self) -> int:
@@ -47,19 +49,16 @@ class _Tape:
     def append(self, a: Applied) -> None:
         j, k = divmod(self._len, self.BLOCK)
         if k == 0 and j == len(self._blocks):
-            self._blocks.append((np.empty((self.BLOCK, 3, self.n, 3)),
-                                 np.empty((self.BLOCK, self.n), bool)))
-        wrench, pushed = self._blocks[j]
-        wrench[k] = a.wrench
-        pushed[k] = a.pushed
+            self._blocks.append(np.empty((self.BLOCK, len(a.buf))))
+        self._blocks[j][k] = a.buf
         self._len += 1
 
     def __getitem__(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Tick ``i`` of the push: the characters pushed and their force, point and couple."""
         j, k = divmod(i, self.BLOCK)
-        wrench, pushed = self._blocks[j]
-        ids = np.flatnonzero(pushed[k])
-        w = wrench[k][:, ids]
+        a = Applied(self._blocks[j][k], self.n_routes, 0.0, False)
+        ids = np.flatnonzero(a.pushed)
+        w = a.wrench[:, ids]
         return ids, w[0], w[1], w[2]
 
 
@@ -74,7 +73,7 @@ class LastPush:
         self.max_ticks = max(1, round(MAX_PUSH_S / dt))
         self.saved: WorldState | None = None
         self.t0 = 0.0  # simulated time the push began
-        self.wrenches = _Tape(n_characters)
+        self.wrenches = _Tape(n_characters, n_routes)
         self.pushes = 0  # pushes begun
         self.replays = 0  # replays started
         self.replaying = False  # the world shows a replay (until the next push begins)
@@ -94,7 +93,7 @@ class LastPush:
             self.replaying = False
             self.saved = world.save_state()
             self.t0 = world.time
-            self.wrenches = _Tape(self.n)
+            self.wrenches = _Tape(self.n, self.n_routes)
             self._capturing = True
             self.pushes += 1
         if self._capturing:
@@ -134,6 +133,6 @@ class LastPush:
         r, n = self.n_routes, self.n
         force, point, torque = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         force[ids], point[ids], torque[ids] = f, p, tq
-        return Applied(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
-                       route_active=np.zeros(r, bool), route_character=np.zeros(r, np.int64),
-                       force=force, point=point, torque=torque, dt=self.dt)
+        return Applied.of(route_force=np.zeros((r, 3)), route_point=np.zeros((r, 3)),
+                          route_active=np.zeros(r, bool), route_character=np.zeros(r, np.int64),
+                          force=force, point=point, torque=torque, dt=self.dt)

@@ -121,11 +121,6 @@ class Recorder:
         self._pending(topic, t_ns, publish_ns).append(row)
         self.messages += 1 if type(row) is tuple else len(row)
 
-    def add_rows(self, topic: str, t_ns: int, rows: list[tuple]) -> None:
-        """Several rows (tuples) of one tick, as :meth:`add_row` each."""
-        self._pending(topic, t_ns).extend(rows)
-        self.messages += len(rows)
-
     def _pending(self, topic: str, t_ns: int, publish_ns: int | None = None) -> list[Any]:
         """The topic's rows waiting for its next batch (a new batch starts at ``t_ns``)."""
         pending = self._rows.get(topic)

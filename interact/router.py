@@ -33,6 +33,7 @@ route whose computed force or point is not finite (counted in ``nonfinite``).
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -41,13 +42,14 @@ import numpy as np
 
 from common.configfile import parse_bool
 from common.errors import ConfigError
+from sim import kernels
 from sim.config import CharacterConfig
 from sim.controller import Kinematics
 from sim.impacts import Impact, impact_geometry, surface_point
 from sim.state import CharacterState, heading_angle, heading_frame
 
 FRAMES = ("world", "body", "heading")
-WORLD, BODY, HEADING = range(3)
+WORLD, BODY, HEADING = kernels.FRAME_WORLD, kernels.FRAME_BODY, kernels.FRAME_HEADING
 DEFAULT_HOLD_S = 0.25
 _ZERO3 = np.zeros(3)
 _ROUTE_KEYS = ("character", "point", "h", "pos_deg", "frame", "hold_s", "torque")
@@ -164,32 +166,84 @@ def split_fragment(url: str) -> tuple[str, dict[str, str]]:
     return base, out
 
 
-@dataclass
 class Applied:
     """What the router applied in one tick (world frame). Per route: the force that carries
-    its impulse this tick (impulse / dt), its point, whether it acted; per character: the
-    totals handed to the world. ``dt`` is the step the forces act for."""
+    its impulse this tick (impulse / dt), its point, whether it acted, its character; per
+    character: the totals handed to the world (force, point, residual couple) and whether a
+    force or a couple acts on it. ``dt`` is the step the forces act for.
 
-    route_force: np.ndarray  # (R, 3)
-    route_point: np.ndarray  # (R, 3)
-    route_active: np.ndarray  # (R,) bool
-    route_character: np.ndarray  # (R,) int
-    force: np.ndarray  # (N, 3)
-    point: np.ndarray  # (N, 3)
-    torque: np.ndarray  # (N, 3) residual couple + applied sensor torques
-    dt: float = 0.0
-    wrench: np.ndarray | None = None  # (3, N, 3): force, point, torque stacked (their base)
-    # (N,) bool: the characters a force or a couple acts on (None: worked out from the wrench)
-    pushed: np.ndarray | None = None
-    acts: bool = False  # whether any is (set from ``pushed``)
+    All of it is one flat array ``buf`` in the layout of sim.kernels.wrench_sum's ``out``
+    (the router's kernel writes it; :meth:`of` packs given arrays): the loop records it in
+    one compiled call (interact.channels.applied.rows) and the last push copies it whole;
+    the properties are views."""
 
-    def __post_init__(self) -> None:
-        if self.wrench is None:
-            self.wrench = np.array([self.force, self.point, self.torque], float)
-            self.force, self.point, self.torque = self.wrench
-        if self.pushed is None:
-            self.pushed = self.wrench[::2].any(axis=(0, 2))
-            self.acts = bool(self.pushed.any())
+    __slots__ = ("buf", "n_routes", "n", "dt", "acts")
+
+    def __init__(self, buf: np.ndarray, n_routes: int, dt: float, acts: bool) -> None:
+        self.buf = buf
+        self.n_routes = n_routes
+        self.n = (len(buf) - 8 * n_routes) // 10
+        self.dt = dt
+        self.acts = acts  # whether any character is pushed
+
+    @classmethod
+    def of(cls, route_force: np.ndarray, route_point: np.ndarray, route_active: np.ndarray,
+           route_character: np.ndarray, force: np.ndarray, point: np.ndarray,
+           torque: np.ndarray, dt: float) -> Applied:
+        """From its parts: (R, 3), (R, 3), (R,) bool, (R,) int; (N, 3) each."""
+        r, n = len(route_force), len(force)
+        a = cls(np.zeros(kernels.applied_size(r, n)), r, dt, False)
+        w = a.wrench
+        w[0], w[1], w[2] = force, point, torque
+        pushed = w[::2].any(axis=(0, 2))
+        a.buf[9 * n:10 * n] = pushed
+        a.acts = bool(pushed.any())
+        a.route_force[:], a.route_point[:] = route_force, route_point
+        a.buf[10 * n + 6 * r:] = np.concatenate([route_active, route_character])
+        return a
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """(3, N, 3): force, point and torque stacked."""
+        return self.buf[:9 * self.n].reshape(3, self.n, 3)
+
+    @property
+    def force(self) -> np.ndarray:
+        return self.wrench[0]
+
+    @property
+    def point(self) -> np.ndarray:
+        return self.wrench[1]
+
+    @property
+    def torque(self) -> np.ndarray:
+        """(N, 3) residual couple + applied sensor torques."""
+        return self.wrench[2]
+
+    @property
+    def pushed(self) -> np.ndarray:
+        """(N,) bool: the characters a force or a couple acts on."""
+        return self.buf[9 * self.n:10 * self.n] != 0.0
+
+    def _routes(self, k: int, width: int) -> np.ndarray:
+        at = 10 * self.n + k * self.n_routes
+        return self.buf[at:at + width * self.n_routes]
+
+    @property
+    def route_force(self) -> np.ndarray:
+        return self._routes(0, 3).reshape(self.n_routes, 3)
+
+    @property
+    def route_point(self) -> np.ndarray:
+        return self._routes(3, 3).reshape(self.n_routes, 3)
+
+    @property
+    def route_active(self) -> np.ndarray:
+        return self._routes(6, 1) != 0.0
+
+    @property
+    def route_character(self) -> np.ndarray:
+        return self._routes(7, 1).astype(np.int64)
 
     @property
     def route_impulse(self) -> np.ndarray:
@@ -281,6 +335,21 @@ class Router:
         self._geometry: dict[tuple[float, float, float], tuple[np.ndarray, np.ndarray]] = {}
         self.counters = [RouteCounters() for _ in range(r)]
         self._world_loaded = False
+        self._size = kernels.applied_size(r, n_characters)
+        self._grow(max(4, r))  # the tick's pieces, rows of sim.kernels' PC_* columns
+        n = n_characters  # the kernel compiled (or loaded) now, never in a live tick
+        kernels.compile_for(kernels.wrench_sum, (
+            np.zeros((n, 3)), np.zeros((n, 3, 3)), self._pieces, 0, self.char,
+            np.empty(self._size), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))),
+            strided=(0, 1))
+
+    def _grow(self, rows: int) -> None:
+        """Room for ``rows`` pieces (the rows so far kept): packed from Python floats with
+        ``struct`` into a buffer that the kernel reads as an array (no numpy call per row)."""
+        old = getattr(self, "_piece_bytes", b"")
+        self._piece_bytes = bytearray(rows * _PIECE.size)
+        self._piece_bytes[:len(old)] = old
+        self._pieces = np.frombuffer(self._piece_bytes).reshape(rows, kernels.PC_WIDTH)
 
     @property
     def active(self) -> np.ndarray:
@@ -414,13 +483,16 @@ class Router:
 
     # -- output ---------------------------------------------------------------------------
     def apply(self, world: Any, state: CharacterState | Kinematics) -> Applied | None:
-        """Hand this step its forces (each route's impulse / dt) on ``world``; None when
-        nothing acts (and nothing did). ``state``: where the characters are (their ``r``,
-        ``rot`` and ``quat``; the loop passes ``world.kinematics``). The few 3-vectors of a
-        tick are Python floats until the tick's arrays are made (two numpy calls, not one
-        per vector: a numpy call costs a microsecond hot, several between sleeps)."""
-        pieces: list[tuple[int, int, Vec, Vec, Vec]] = []
+        """Hand this step its forces (each route's impulse / dt) on ``world`` (into its
+        ``held_force``, ``held_point`` and ``held_torque``); None when nothing acts (and
+        nothing did). ``state``: where the characters are (their ``r``, ``rot`` and ``quat``;
+        the loop passes ``world.kinematics``). A tick's impulses are Python floats, packed as
+        pieces (route, character, force and torque in their frame, body point) for one
+        kernel call that puts them in the world, sums them per route and per character and
+        holds the wrench on the world (sim.kernels.wrench_sum): a numpy call costs a
+        microsecond hot, several between sleeps, so a tick makes two."""
         dt_ns = self.dt_ns
+        k = 0
         for i, acc in enumerate(self._acc):
             if self.held[i] is not None:
                 self._advance(i)
@@ -435,49 +507,54 @@ class Router:
                         f = _axpy(f, h.force, w)
                         if torque:
                             tq = _axpy(tq, h.torque, w)
-                piece = self._world_piece(i, h, f, tq, state)  # h: the group's geometry
-                if piece is not None and self._finite(piece):
-                    pieces.append(piece)
+                if any(f) or (torque and any(tq)):  # h: the group's geometry
+                    k = self._pack(k, i, h, f, tq, state)
             acc.clear()
-        if pieces:
-            a = self._sum(state, pieces)
-            world.hold_wrench(a.wrench)  # each piece is finite; a sum that is not raises
-            self._world_loaded = True
-            return a
+        if k:
+            out = np.empty(self._size)
+            code = kernels.wrench_sum(state.r, state.rot, self._pieces, k, self.char, out,
+                                      world.held_force, world.held_point, world.held_torque)
+            if code & kernels.W_DROPPED:
+                for row in self._pieces[:k].tolist():
+                    if row[kernels.PC_DROPPED]:
+                        self.counters[int(row[kernels.PC_ROUTE])].nonfinite += 1
+            if code & kernels.W_NOT_FINITE:  # each piece is finite, their sum is not
+                raise ValueError("external force, point or torque is not finite")
+            if not code & kernels.W_NONE:
+                self._world_loaded = True
+                return Applied(out, len(self.routes), self.dt, bool(code & kernels.W_ACTS))
         if self._world_loaded:
             world.clear_external_forces()
             self._world_loaded = False
-            return self._sum(state, [])
+            out = np.zeros(self._size)
+            out[self._size - len(self.routes):] = self.char
+            return Applied(out, len(self.routes), self.dt, False)
         return None
 
-    def _world_piece(self, i: int, h: _Held, f: Vec, t0: Vec,
-                     state: CharacterState | Kinematics) -> tuple | None:
-        """(route, character, force, point, torque) in the world, or None (nothing acting)."""
-        if not (any(f) or (self.use_torque[i] and any(t0))):
-            return None
+    def _pack(self, k: int, i: int, h: _Held, f: Vec, tq: Vec,
+              state: CharacterState | Kinematics) -> int:
+        """Write route ``i``'s piece (``h``'s geometry, force ``f`` and torque ``tq`` in its
+        frame) as row ``k`` of the tick's pieces; the number of rows now."""
         ci = h.char
-        rot, r = state.rot[ci].tolist(), state.r[ci].tolist()
         if h.pending is not None:  # attach the world point to the body where it is now
+            rot, r = state.rot[ci].tolist(), state.r[ci].tolist()
             d = _sub(h.pending, r)
-            h.point = [rot[0][k] * d[0] + rot[1][k] * d[1] + rot[2][k] * d[2]
-                       for k in range(3)]  # rot.T @ d
+            h.point = [rot[0][a] * d[0] + rot[1][a] * d[1] + rot[2][a] * d[2]
+                       for a in range(3)]  # rot.T @ d
             h.pending = None
-        if h.frame == BODY:
-            f, tq = _rotate(rot, f), _rotate(rot, t0)
-        elif h.frame == HEADING:
+        exc = ezc = _ZERO
+        if h.frame == HEADING:
             if h.impact >= 0:
                 if h.frozen is None:
                     h.frozen = self._heading(state, ci)
                 exc, ezc = h.frozen
             else:
                 exc, ezc = self._heading(state, ci)
-            f = (f[0] * exc[0] + f[2] * ezc[0], f[0] * exc[1] + f[2] * ezc[1] + f[1],
-                 f[0] * exc[2] + f[2] * ezc[2])
-            tq = (t0[0] * exc[0] + t0[2] * ezc[0], t0[0] * exc[1] + t0[2] * ezc[1] + t0[1],
-                  t0[0] * exc[2] + t0[2] * ezc[2])
-        else:
-            tq = t0
-        return i, ci, f, _add(r, _rotate(rot, h.point)), tq
+        if k == len(self._pieces):
+            self._grow(2 * k)
+        _PIECE.pack_into(self._piece_bytes, k * _PIECE.size, i, ci, h.frame, *f, *tq,
+                         *h.point, *exc, *ezc, 0.0)
+        return k + 1
 
     @staticmethod
     def _heading(state: CharacterState | Kinematics, ci: int) -> tuple[list, list]:
@@ -485,66 +562,11 @@ class Router:
         exc, ezc = heading_frame(heading_angle(state.quat[ci:ci + 1]))
         return exc[0].tolist(), ezc[0].tolist()
 
-    def _finite(self, piece: tuple) -> bool:
-        """Whether a piece's force, point and torque are finite (else it is counted)."""
-        i, _, f, p, tq = piece
-        if math.isfinite(sum(f) + sum(p) + sum(tq)):
-            return True
-        self.counters[i].nonfinite += 1
-        return False
 
-    def _sum(self, state: CharacterState | Kinematics, pieces: list[tuple]) -> Applied:
-        """Sum the pieces per route (for the record) and per character (for the world): the
-        resultant at one point, and the couple that keeps the torque about the centre of
-        mass exact when pieces act at different points. Every character is in it (what
-        acted before and not now is zero)."""
-        n, r = self.n, len(self.routes)
-        route_f, route_p, ok = [_ZERO] * r, [_ZERO] * r, [False] * r
-        mine: dict[int, list[tuple]] = {}
-        for pc in pieces:
-            i, c, f, p, _ = pc
-            route_f[i] = _add(route_f[i], f) if ok[i] else f
-            route_p[i] = p
-            ok[i] = True
-            mine.setdefault(c, []).append(pc)
-        wrench, pushed = np.zeros((3, n, 3)), [False] * n
-        for c, on_c in mine.items():
-            f, p, tq = on_c[0][2:] if len(on_c) == 1 else self._resultant(state, c, on_c)
-            wrench[:, c] = f, p, tq
-            pushed[c] = any(f) or any(tq)
-        routes = np.array((route_f, route_p)).reshape(2, r, 3)
-        return Applied(route_force=routes[0], route_point=routes[1],
-                       route_active=np.array(ok, bool), route_character=self.char.copy(),
-                       force=wrench[0], point=wrench[1], torque=wrench[2], dt=self.dt,
-                       wrench=wrench, pushed=np.array(pushed, bool), acts=any(pushed))
-
-    @staticmethod
-    def _resultant(state: CharacterState | Kinematics, c: int,
-                   on_c: list[tuple]) -> tuple[Vec, Vec, Vec]:
-        """Several pushes on character ``c``: the resultant at the magnitude-weighted mean
-        point, and the couple that makes the total torque about the centre exact."""
-        rc = state.r[c].tolist()
-        force = torque = couple = wp = _ZERO
-        weight = 0.0
-        for _, _, f, p, tq in on_c:
-            force, torque = _add(force, f), _add(torque, tq)
-            w = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
-            weight += w
-            wp = _axpy(wp, p, w)
-            couple = _add(couple, _cross(_sub(p, rc), f))
-        if weight > 0:
-            point = [x / weight for x in wp]
-        else:
-            point = [sum(pc[3][k] for pc in on_c) / len(on_c) for k in range(3)]
-        return force, point, _add(torque, _sub(couple, _cross(_sub(point, rc), force)))
-
+_PIECE = struct.Struct(f"={kernels.PC_WIDTH}d")  # one row of the pieces, native doubles
 
 Vec = Sequence[float]  # a 3-vector as Python floats (the router's per-tick arithmetic)
 _ZERO = (0.0, 0.0, 0.0)
-
-
-def _add(a: Vec, b: Vec) -> Vec:
-    return a[0] + b[0], a[1] + b[1], a[2] + b[2]
 
 
 def _sub(a: Vec, b: Vec) -> Vec:
@@ -556,13 +578,3 @@ def _axpy(a: Vec, b: Vec, w: float) -> Vec:
     return a[0] + b[0] * w, a[1] + b[1] * w, a[2] + b[2] * w
 
 
-def _rotate(m: list[list[float]], v: Vec) -> Vec:
-    """m @ v for a 3x3 matrix given as rows."""
-    return (m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
-            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
-            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2])
-
-
-def _cross(a: Vec, b: Vec) -> Vec:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0])

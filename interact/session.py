@@ -178,6 +178,8 @@ class Session:
         if self.realtime is not None:  # before the devices: their threads inherit it
             self.scheduling = self.realtime.__enter__().got
         World.load_kernels(self.cfg)
+        if opts.record:
+            channels.applied.load_kernel()
         try:  # a refused route or world closes what was opened (a handle gets zero force)
             self._open_devices()
             self._setup_coupling()
@@ -501,7 +503,7 @@ class Session:
         if applied is not None:
             self.applied = applied
             if rec is not None:
-                rec.add_rows(APPLIED, t_loop_ns, channels.applied.rows(applied, tick, t_loop))
+                rec.add_row(APPLIED, t_loop_ns, channels.applied.rows(applied, tick, t_loop))
         if self.steps % state_every == 0 and rec is not None:
             rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop,
                                                              world.contacts()))

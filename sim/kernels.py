@@ -593,3 +593,162 @@ def _external(i, k, held_f, held_p, impacts, mid, active, out, applied_f, applie
     out[2] += ef2
     applied_f[0], applied_f[1], applied_f[2] = ef0, ef1, ef2
     applied_p[0], applied_p[1], applied_p[2] = ep0, ep1, ep2
+
+
+# -- the routed forces of a step (interact.router): pieces in, each character's wrench out ---------
+# a piece: one route's force acting on one character this step, in its frame, at a body point
+FRAME_WORLD, FRAME_BODY, FRAME_HEADING = 0, 1, 2
+PC_ROUTE, PC_CHAR, PC_FRAME, PC_FORCE, PC_TORQUE, PC_POINT = 0, 1, 2, 3, 6, 9  # frame's force,
+PC_EXC, PC_EZC = 12, 15  # torque; S_r point; the heading frame's axes (FRAME_HEADING)
+PC_DROPPED = 18  # set by wrench_sum: the piece was not finite and left out
+PC_WIDTH = 19
+# what wrench_sum returns
+W_ACTS, W_DROPPED, W_NONE, W_NOT_FINITE = 1, 2, 4, 8
+
+
+def applied_size(n_routes: int, n: int) -> int:
+    """Length of wrench_sum's ``out``: wrench (3, n, 3), pushed (n), then per route its force
+    (3), point (3), whether it acted and its character."""
+    return 10 * n + 8 * n_routes
+
+
+@njit(cache=True)
+def wrench_sum(r, rot, pieces, k, char, out, held_force, held_point, held_torque) -> int:
+    """interact.router's output for one step, from its ``k`` pieces (rows of ``pieces``, the
+    PC_* columns; the characters' centres ``r`` (N, 3) and orientations ``rot`` (N, 3, 3)):
+    each piece's force, torque and point in the world (a piece not finite is marked
+    PC_DROPPED and left out), summed per route and per character (the resultant at the
+    magnitude-weighted mean point, and the couple that keeps the torque about the centre
+    exact) into ``out`` (:func:`applied_size`), and the wrench held on the world
+    (``held_*``) unless it is not finite. The router's Python arithmetic, in its order.
+    Returns W_* bits (W_NONE: no piece was left)."""
+    n, nr = r.shape[0], char.shape[0]
+    rf, rp, ra, rc = 10 * n, 10 * n + 3 * nr, 10 * n + 6 * nr, 10 * n + 7 * nr
+    out[:] = 0.0
+    for i in range(nr):
+        out[rc + i] = char[i]
+    code = 0
+    left = 0
+    for j in range(k):
+        pc = pieces[j]
+        c = int(pc[PC_CHAR])
+        f0, f1, f2 = pc[PC_FORCE], pc[PC_FORCE + 1], pc[PC_FORCE + 2]
+        t0, t1, t2 = pc[PC_TORQUE], pc[PC_TORQUE + 1], pc[PC_TORQUE + 2]
+        m = rot[c]
+        frame = int(pc[PC_FRAME])
+        if frame == FRAME_BODY:
+            f0, f1, f2 = (m[0, 0] * f0 + m[0, 1] * f1 + m[0, 2] * f2,
+                          m[1, 0] * f0 + m[1, 1] * f1 + m[1, 2] * f2,
+                          m[2, 0] * f0 + m[2, 1] * f1 + m[2, 2] * f2)
+            t0, t1, t2 = (m[0, 0] * t0 + m[0, 1] * t1 + m[0, 2] * t2,
+                          m[1, 0] * t0 + m[1, 1] * t1 + m[1, 2] * t2,
+                          m[2, 0] * t0 + m[2, 1] * t1 + m[2, 2] * t2)
+        elif frame == FRAME_HEADING:
+            x, z = pc[PC_EXC:PC_EXC + 3], pc[PC_EZC:PC_EZC + 3]
+            f0, f1, f2 = (f0 * x[0] + f2 * z[0], f0 * x[1] + f2 * z[1] + f1,
+                          f0 * x[2] + f2 * z[2])
+            t0, t1, t2 = (t0 * x[0] + t2 * z[0], t0 * x[1] + t2 * z[1] + t1,
+                          t0 * x[2] + t2 * z[2])
+        q0, q1, q2 = pc[PC_POINT], pc[PC_POINT + 1], pc[PC_POINT + 2]
+        p0 = r[c, 0] + (m[0, 0] * q0 + m[0, 1] * q1 + m[0, 2] * q2)
+        p1 = r[c, 1] + (m[1, 0] * q0 + m[1, 1] * q1 + m[1, 2] * q2)
+        p2 = r[c, 2] + (m[2, 0] * q0 + m[2, 1] * q1 + m[2, 2] * q2)
+        total = (f0 + f1 + f2) + (p0 + p1 + p2) + (t0 + t1 + t2)
+        if not math.isfinite(total):
+            pc[PC_DROPPED] = 1.0
+            code |= W_DROPPED
+            continue
+        pc[PC_DROPPED] = 0.0
+        left += 1
+        # the piece in the world, kept in its row for the sums below
+        pc[PC_FORCE], pc[PC_FORCE + 1], pc[PC_FORCE + 2] = f0, f1, f2
+        pc[PC_TORQUE], pc[PC_TORQUE + 1], pc[PC_TORQUE + 2] = t0, t1, t2
+        pc[PC_POINT], pc[PC_POINT + 1], pc[PC_POINT + 2] = p0, p1, p2
+        i = int(pc[PC_ROUTE])
+        if out[ra + i] != 0.0:
+            for a in range(3):
+                out[rf + 3 * i + a] += pc[PC_FORCE + a]
+        else:
+            for a in range(3):
+                out[rf + 3 * i + a] = pc[PC_FORCE + a]
+        for a in range(3):
+            out[rp + 3 * i + a] = pc[PC_POINT + a]
+        out[ra + i] = 1.0
+    if left == 0:
+        return code | W_NONE
+    for j in range(k):
+        pc = pieces[j]
+        c = int(pc[PC_CHAR])
+        if pc[PC_DROPPED] != 0.0 or out[9 * n + c] != 0.0:
+            continue
+        out[9 * n + c] = 1.0  # the character's first piece: its wrench, once
+        count = 0
+        for jj in range(j, k):
+            if pieces[jj, PC_DROPPED] == 0.0 and int(pieces[jj, PC_CHAR]) == c:
+                count += 1
+        if count == 1:
+            for a in range(3):
+                out[3 * c + a] = pc[PC_FORCE + a]
+                out[3 * n + 3 * c + a] = pc[PC_POINT + a]
+                out[6 * n + 3 * c + a] = pc[PC_TORQUE + a]
+        else:
+            _resultant(r[c], pieces, j, k, c, out, n)
+    total = 0.0
+    for c in range(n):
+        pushed = False
+        for a in range(3):
+            pushed = pushed or out[3 * c + a] != 0.0 or out[6 * n + 3 * c + a] != 0.0
+        out[9 * n + c] = 1.0 if pushed else 0.0
+        if pushed:
+            code |= W_ACTS
+        for a in range(9):
+            total += out[3 * (a // 3) * n + 3 * c + a % 3]
+    if not math.isfinite(total):
+        return code | W_NOT_FINITE
+    for c in range(n):
+        for a in range(3):
+            held_force[c, a] = out[3 * c + a]
+            held_point[c, a] = out[3 * n + 3 * c + a]
+            held_torque[c, a] = out[6 * n + 3 * c + a]
+    return code
+
+
+@njit(cache=True)
+def _resultant(rc, pieces, first, k, c, out, n) -> None:
+    """Several pieces on character ``c``: the resultant at the magnitude-weighted mean point
+    and the couple that makes the total torque about the centre ``rc`` exact, into ``out``."""
+    force = np.zeros(3)
+    torque = np.zeros(3)
+    couple = np.zeros(3)
+    wp = np.zeros(3)
+    mean = np.zeros(3)
+    weight = 0.0
+    count = 0
+    for j in range(first, k):
+        pc = pieces[j]
+        if pc[PC_DROPPED] != 0.0 or int(pc[PC_CHAR]) != c:
+            continue
+        f, p, tq = pc[PC_FORCE:PC_FORCE + 3], pc[PC_POINT:PC_POINT + 3], pc[PC_TORQUE:PC_TORQUE + 3]
+        for a in range(3):
+            force[a] += f[a]
+            torque[a] += tq[a]
+        w = math.sqrt(f[0] * f[0] + f[1] * f[1] + f[2] * f[2])
+        weight += w
+        for a in range(3):
+            wp[a] = wp[a] + p[a] * w
+            mean[a] += p[a]
+        d0, d1, d2 = p[0] - rc[0], p[1] - rc[1], p[2] - rc[2]
+        couple[0] += d1 * f[2] - d2 * f[1]
+        couple[1] += d2 * f[0] - d0 * f[2]
+        couple[2] += d0 * f[1] - d1 * f[0]
+        count += 1
+    point = np.empty(3)
+    for a in range(3):
+        point[a] = wp[a] / weight if weight > 0 else mean[a] / count
+    d0, d1, d2 = point[0] - rc[0], point[1] - rc[1], point[2] - rc[2]
+    arm = (d1 * force[2] - d2 * force[1], d2 * force[0] - d0 * force[2],
+           d0 * force[1] - d1 * force[0])
+    for a in range(3):
+        out[3 * c + a] = force[a]
+        out[3 * n + 3 * c + a] = point[a]
+        out[6 * n + 3 * c + a] = torque[a] + (couple[a] - arm[a])

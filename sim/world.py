@@ -212,16 +212,6 @@ class World:
             raise ValueError("external torque is not finite")
         self.held_torque[ids] = torque
 
-    def hold_wrench(self, wrench: np.ndarray) -> None:
-        """Hold every character's force, world point and couple, ``wrench`` (3, N, 3), until
-        changed: :meth:`set_external_force` and :meth:`set_external_torque` for all
-        characters in one call (the router's, every tick), refused if not finite."""
-        if not math.isfinite(float(wrench.sum())):
-            raise ValueError("external force, point or torque is not finite")
-        self.held_force[:] = wrench[0]  # (indexing, not unpacking: a third less per tick)
-        self.held_point[:] = wrench[1]
-        self.held_torque[:] = wrench[2]
-
     def clear_external_forces(self) -> None:
         self.held_force[:] = 0.0
         self.held_torque[:] = 0.0

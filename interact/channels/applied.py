@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from interact.channels.base import INT, TICK, VEC3, Channel, Rows, T, record, schema
 from interact.router import Applied
@@ -53,28 +54,59 @@ CHANNEL = Channel("/forces/applied", schema("interact.AppliedForces", {
 }, ["t", "tick", "routes", "characters"]), ROWS, _from_rows)
 
 
-def rows(a: Applied, tick: int, t: float) -> list[tuple]:
-    """The tick's flat rows of :data:`ROWS`: one per active route and per character acted on
+def rows(a: Applied, tick: int, t: float) -> np.ndarray:
+    """The tick's rows of :data:`ROWS`: one per active route and per character acted on
     (one saying neither when nothing acts); they decode to the tick's message (its JSON schema).
-    Read as Python floats in two calls (the loop writes them every tick); a float's product
-    with ``dt`` is numpy's to the bit."""
-    out = []
-    dt = a.dt
-    route_f, route_p = a.route_force.tolist(), a.route_point.tolist()
-    for i, active in enumerate(a.route_active.tolist()):
-        if not active:
+    Compiled (one call per tick: the loop writes them every tick); a force's product with
+    ``dt`` is numpy's to the bit."""
+    out = np.empty(a.n_routes + max(a.n, 1), ROWS.dtype)
+    return out[:_fill(a.buf, a.n_routes, tick, t, a.dt, out)]
+
+
+def load_kernel() -> None:
+    """Compile :func:`rows`' kernel now (or load it from numba's disk cache), before the
+    loop's first tick: a recording session does so when it is built."""
+    from sim.kernels import compile_for
+
+    compile_for(_fill, (np.zeros(18), 1, 0, 0.0, 0.001, np.empty(2, ROWS.dtype)))
+
+
+@njit(cache=True)
+def _fill(buf, n_routes, tick, t, dt, out) -> int:
+    """:func:`rows` into ``out``, from :class:`Applied`'s ``buf``; how many."""
+    r = n_routes
+    n = (len(buf) - 8 * r) // 10
+    at = 10 * n
+    m = 0
+    for i in range(r):
+        if buf[at + 6 * r + i] == 0.0:
             continue
-        f = route_f[i]
-        out.append((tick, t, ROUTE, i, int(a.route_character[i]), *f, *route_p[i], *_ZERO,
-                    f[0] * dt, f[1] * dt, f[2] * dt))
-    force, point, torque = a.wrench.tolist()
-    n = len(force)  # a few characters: each looked at; many: those numpy finds pushed
-    for c in range(n) if n <= 4 else np.flatnonzero(a.pushed).tolist():
-        f, tq = force[c], torque[c]
-        if any(f) or any(tq):
-            out.append((tick, t, CHARACTER, c, c, *f, *point[c], *tq,
-                        f[0] * dt, f[1] * dt, f[2] * dt))
-    return out or [(tick, t, NOTHING, -1, -1, *_ZERO, *_ZERO, *_ZERO, *_ZERO)]
+        row = out[m]
+        row.entry, row.index, row.character = ROUTE, i, int(buf[at + 7 * r + i])
+        for k in range(3):
+            f = buf[at + 3 * i + k]
+            row.force[k], row.point[k] = f, buf[at + 3 * (r + i) + k]
+            row.torque[k], row.impulse[k] = 0.0, f * dt
+        m += 1
+    for c in range(n):
+        if buf[9 * n + c] == 0.0:
+            continue
+        row = out[m]
+        row.entry, row.index, row.character = CHARACTER, c, c
+        for k in range(3):
+            f = buf[3 * c + k]
+            row.force[k], row.point[k] = f, buf[3 * (n + c) + k]
+            row.torque[k], row.impulse[k] = buf[3 * (2 * n + c) + k], f * dt
+        m += 1
+    if m == 0:
+        row = out[0]
+        row.entry, row.index, row.character = NOTHING, -1, -1
+        for k in range(3):
+            row.force[k] = row.point[k] = row.torque[k] = row.impulse[k] = 0.0
+        m = 1
+    for j in range(m):
+        out[j].tick, out[j].t = tick, t
+    return m
 
 
 def character_forces(messages: Sequence[dict[str, Any]],

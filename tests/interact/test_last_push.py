@@ -209,14 +209,14 @@ def test_a_push_longer_than_a_block_of_the_tape_reads_back_as_applied():
     from interact.last_push import _Tape
     from interact.router import Applied
 
-    tape, ticks = _Tape(3), []
+    tape, ticks = _Tape(3, 1), []
     rng = np.random.default_rng(5)
     for k in range(2 * _Tape.BLOCK + 7):
         w = rng.normal(size=(3, 3, 3))
         w[:, k % 3] = 0.0  # one character not pushed in each tick
-        a = Applied(route_force=np.zeros((1, 3)), route_point=np.zeros((1, 3)),
-                    route_active=np.zeros(1, bool), route_character=np.zeros(1, np.int64),
-                    force=w[0], point=w[1], torque=w[2], dt=0.001)
+        a = Applied.of(route_force=np.zeros((1, 3)), route_point=np.zeros((1, 3)),
+                       route_active=np.zeros(1, bool), route_character=np.zeros(1, np.int64),
+                       force=w[0], point=w[1], torque=w[2], dt=0.001)
         tape.append(a)
         ticks.append(w)
     assert len(tape) == 2 * _Tape.BLOCK + 7

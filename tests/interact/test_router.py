@@ -22,9 +22,10 @@ class _WorldInputs:
     """Records what the router hands to a world (the world is not under test here)."""
 
     def __init__(self, n: int) -> None:
-        self.force = np.zeros((n, 3))
-        self.point = np.zeros((n, 3))
-        self.torque = np.zeros((n, 3))
+        # what the router writes (a world's held_* arrays), under shorter names
+        self.force = self.held_force = np.zeros((n, 3))
+        self.point = self.held_point = np.zeros((n, 3))
+        self.torque = self.held_torque = np.zeros((n, 3))
 
     def set_external_force(self, ids, force, point):
         assert np.isfinite(force).all() and np.isfinite(point).all()
@@ -33,11 +34,6 @@ class _WorldInputs:
     def set_external_torque(self, ids, torque):
         assert np.isfinite(torque).all()
         self.torque[ids] = torque
-
-    def hold_wrench(self, wrench):
-        if not np.isfinite(wrench).all():
-            raise ValueError("not finite")  # as the world refuses it
-        self.force[:], self.point[:], self.torque[:] = wrench
 
     def clear_external_forces(self):
         self.force[:] = 0.0
