@@ -22,9 +22,10 @@ pose in S_r of :class:`sim.correspondence.Animator`):
 3. **Flinch.** A damped spring bends spine, neck and arms away from a push at once, driven by
    the force's moment about the pelvis; a weak push shows, and its side and height read.
 4. **Limits.** No joint turns faster than a person can, except just after an impact: the
-   keyframe pose, and the grounded pose again after layer 5 (all but planted limbs, which
-   follow their locks): what the floor clamps and the letting go of locks ask at once comes
-   over a few frames.
+   keyframe pose, and the grounded pose again after layer 5, last: what the floor clamps and
+   the letting go of locks ask at once comes over a few frames. Planted limbs follow their
+   locks, their knees and elbows held to the limit by drawing the end along the limb (a
+   millimetre off the lock near full stretch, where the IK's knee would snap straight).
 5. **Ground and feet.** The root (S_r as displayed) moves vertically so that the supporting part
    touches the floor: the planted feet and hands, else the lowest part of the body (of the
    trunk, when lying). A planted limb is locked where it landed (analytic two-bone IK, feet
@@ -67,6 +68,7 @@ FEET_DOWN_MIN = 0.002  # m: a foot hovering less than this is on the floor
 DROP_RATE = 0.5  # m/s the hips may sink or rise for the legs' reach
 WARP_REACH = 0.9  # a leg swung wider for a long stride reaches at most this far forward
 ROOT_RATE = 0.5  # m/s the root may move off the rigid body vertically
+EASE_MAX = 0.02  # m: a limb's end is held at most this far off its target for its knee's sake
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -408,6 +410,7 @@ class Display:
         self.clearance = skel.clearance()
         self.ends = np.array([lb.end for lb in limbs], dtype=int)
         self.uppers = np.array([lb.upper for lb in limbs], dtype=int)
+        self.mids = np.array([lb.mid for lb in limbs], dtype=int)
         self.l1, self.l2 = ik.limb_lengths(skel, limbs)
         rest_q = np.tile([1.0, 0.0, 0.0, 0.0], (1, skel.n_joints, 1))
         rq, rp = world_pose(skel, np.array([[1.0, 0, 0, 0]]), np.zeros((1, 3)), rest_q)
@@ -429,7 +432,7 @@ class Display:
         self.trunk = np.array([p for p in range(len(skel.point_names)) if p not in limb_points])
         # what the body may not be lowered through: the trunk and every knee and elbow (IK
         # can lift a hand or a foot off the floor, not a knee)
-        self.hard = np.union1d(self.trunk, [lb.mid for lb in limbs]).astype(int)
+        self.hard = np.union1d(self.trunk, self.mids).astype(int)
         self.contacts = [np.array(lb.contacts) for lb in limbs]
         # each contact's place in its end joint's frame (rest frames are aligned with S_r)
         self.contact_off = [rest[list(lb.contacts)] - rest[lb.end] for lb in limbs]
@@ -737,28 +740,73 @@ class Display:
                           on_feet: np.ndarray, edited: np.ndarray | None
                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pose as grounded turned from the last one shown no faster than
-        ``max_joint_speed``, except just after an impact, in planted limbs (they follow
-        their locks exactly), a foot just put down and the joints ``edited`` (N, J) by a
-        reloaded set: what the floor clamps and the letting go of locks ask of a falling or
-        lying body at once comes over a few frames instead. ``on_feet`` (N,): characters
-        whose hands the limit leaves in the floor are lifted out of it."""
+        ``max_joint_speed``, except just after an impact and in the joints ``edited`` (N, J)
+        by a reloaded set: what the floor clamps and the letting go of locks ask of a falling
+        or lying body at once comes over a few frames instead. Planted limbs follow their
+        locks and a foot just put down stays there, their knees eased to the limit
+        (:meth:`_ease_planted`); the ankle of a foot put down turns no faster either.
+        ``on_feet`` (N,): characters whose hands the limit leaves in the floor are lifted out
+        of it, that lift held to the limit again (the limit has the last word)."""
         prev, self._shown_local = self._shown_local, local
         if prev is None or not self.cfg.limits.enabled:
             return local, world_r, world_p
+        local, world_r, world_p = self._ease_planted(dt, t, local, prev, quat, root_p,
+                                                     world_r, world_p, edited)
         held = np.zeros((self.n, self.skel.n_joints), dtype=bool) if edited is None else (
             edited.copy())  # what a reloaded set changes shows at once here too
-        for k, joints in enumerate(self.limb_joints):  # a foot just put down stays there too
-            held[:, joints] |= ((self.mode[:, k] == PLANTED) | self._put_down[:, k])[:, None]
+        for k, joints in enumerate(self.limb_joints):
+            held[:, joints] |= (self.mode[:, k] == PLANTED)[:, None]
+            held[:, joints[:2]] |= self._put_down[:, k, None]  # its ankle turns no faster
         out = self._limit(dt, t, local, prev, free=held)
         if out is not local:
             world_r, world_p = world_pose(self.skel, quat, root_p, out)
             # on its feet (not lying), a hand the limit leaves in the floor is lifted out of
-            # it (not the body off its feet)
+            # it (not the body off its feet), within the limit: what a lift asks beyond it,
+            # the next pass lifts again
             hands = on_feet[:, None] & ~self.is_foot[None, :]
-            out, world_r, world_p = self._clamp_limbs(out, quat, root_p, world_r, world_p,
-                                                      hands)
+            for _ in range(CLAMP_PASSES):
+                out, world_r, world_p = self._clamp_limbs(out, quat, root_p, world_r, world_p,
+                                                          hands)
+                last = self._limit(dt, t, out, prev, free=held)
+                if last is out:
+                    break
+                out = last
+                world_r, world_p = world_pose(self.skel, quat, root_p, out)
         self._shown_local = out
         return out, world_r, world_p
+
+    def _ease_planted(self, dt: float, t: float, local: np.ndarray, prev: np.ndarray,
+                      quat: np.ndarray, root_p: np.ndarray, world_r: np.ndarray,
+                      world_p: np.ndarray, edited: np.ndarray | None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Planted limbs and feet just put down whose knee (elbow) would turn faster than
+        ``max_joint_speed`` keep it to the limit: near full stretch the IK's knee angle runs
+        away for a millimetre of reach (a planted leg snaps straight as the body walks off
+        its foot). The end joint's target is drawn along the limb to where the limited knee
+        reaches, the hip points the limb at it and the foot keeps its turn: at most
+        ``EASE_MAX`` off the lock, not a knee pop (farther, the IK keeps its way)."""
+        limited = self._limit(dt, t, local, prev, free=edited)
+        if limited is local:
+            return local, world_r, world_p
+        off = self.skel.offsets
+        reach = np.linalg.norm(off[self.mids] + rot.rotate(limited[:, self.mids],
+                                                           off[self.ends]), axis=-1)
+        a, c = world_p[:, self.uppers], world_p[:, self.ends]
+        span = np.linalg.norm(c - a, axis=-1)
+        go = ((self.mode == PLANTED) | self._put_down) & (np.abs(reach - span) < EASE_MAX) & (
+            rot.angle_between(limited[:, self.mids], local[:, self.mids]) > 1e-9)
+        if not go.any():
+            return local, world_r, world_p
+        rows = np.argwhere(go)
+        i, k = rows[:, 0], rows[:, 1]
+        target = a + (c - a) * (reach / np.maximum(span, 1e-12))[..., None]
+        turn = world_r[i, self.ends[k]]
+        local = local.copy()
+        local[i, self.mids[k]] = limited[i, self.mids[k]]  # the IK then only swings the hip
+        world_r, world_p = world_pose(self.skel, quat, root_p, local)
+        local = ik.solve(self.skel, self.skel.limbs, local, world_r, world_p, rows,
+                         target[i, k], turn, np.ones(len(rows), dtype=bool))
+        return (local, *world_pose(self.skel, quat, root_p, local))
 
     def _support(self, free_low: np.ndarray, hard_low: np.ndarray, sole: np.ndarray
                  ) -> np.ndarray:
@@ -1193,7 +1241,7 @@ class Display:
         if len(rows) == 0:
             return local, world_r, world_p
         i, k = rows[:, 0], rows[:, 1]
-        mids = np.array([lb.mid for lb in self.skel.limbs])[k]
+        mids = self.mids[k]
         a, m, e = world_p[i, self.uppers[k]], world_p[i, mids], world_p[i, self.ends[k]]
         lift = pen[i, k]
         by_mid = -h[i, mids] >= lift - 1e-9

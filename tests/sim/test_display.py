@@ -17,6 +17,7 @@ from sim import ik
 from sim.config import load_sim_config
 from sim.display import (
     LAYERS,
+    PLANTED,
     BodyFrame,
     Display,
     DisplayConfig,
@@ -143,3 +144,30 @@ def test_calibrated_cycles_cover_the_ground_their_stance_foot_travels(space):
     same = foot[1:] == foot[:-1]
     travel = -np.diff(z)[same] / np.diff(u)[same] / front.map.stride
     assert np.median(travel) == pytest.approx(1.0, abs=0.05)
+
+
+def test_a_planted_knee_straightening_at_full_stretch_keeps_to_the_speed_limit(space):
+    """Near full stretch the IK's knee angle runs away for a millimetre of reach: a planted
+    knee asked to straighten faster than max_joint_speed turns at the limit, its ankle drawn
+    along the leg a few millimetres short of the lock, the foot turned as it was."""
+    skel = space.kset.skeleton
+    display = Display(space, 1, load_display_config())
+    leg = next(k for k, lb in enumerate(skel.limbs) if lb.name == "foot_l")
+    lb = skel.limbs[leg]
+    prev = rest_quats(skel, 1)
+    prev[0, lb.mid] = rot.from_euler_xyz(np.array([20.0, 0.0, 0.0]))
+    local = prev.copy()
+    local[0, lb.mid] = rot.from_euler_xyz(np.array([3.0, 0.0, 0.0]))  # what the lock asks
+    ident, root = np.array([[1.0, 0.0, 0.0, 0.0]]), np.array([[0.0, 0.9, 0.0]])
+    wr, wp = world_pose(skel, ident, root, local)
+    dt = 0.01
+    most = math.degrees(display.cfg.limits.max_joint_speed * dt)
+    free = display._ease_planted(dt, 1.0, local, prev, ident, root, wr, wp, None)
+    np.testing.assert_array_equal(free[0], local)  # not planted: the IK keeps its way
+    display.mode[0, leg] = PLANTED
+    out, wr2, wp2 = display._ease_planted(dt, 1.0, local, prev, ident, root, wr, wp, None)
+    turned = math.degrees(rot.angle_between(out[0, lb.mid], prev[0, lb.mid]))
+    assert most - 0.1 <= turned <= most + 0.1, (turned, most)
+    short = np.linalg.norm(wp2[0, lb.end] - wp[0, lb.end])
+    assert 0.0005 < short < 0.01, short
+    np.testing.assert_allclose(wr2[0, lb.end], wr[0, lb.end], atol=1e-9)

@@ -178,9 +178,6 @@ def test_a_weak_push_shows_at_once_its_height_readable(grid):
             assert moved >= 0.05, (GRID[i], moved)
 
 
-@pytest.mark.xfail(strict=True, reason="13 of the grid's 10,116 frames still turn 25 to 30 "
-                   "deg: a planted knee straightening with its keyframe near full stretch (the "
-                   "IK adds a few degrees there), a shoulder or elbow as the body rises")
 def test_joints_turn_no_more_than_25_degrees_a_frame(grid):
     turn = np.degrees(rot.angle_between(grid.local[1:], grid.local[:-1])).max(axis=2)
     force = np.linalg.norm(grid.force, axis=-1)
