@@ -156,17 +156,21 @@ def _write_log(path, rows: int, period_s: float, tail: str = "") -> None:
             f.write(tail)
 
 
-def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
-    """``interact ARGV`` in a child; its exit code and peak resident memory (MB). The peak
-    is the child's own (VmHWM): ``ru_maxrss`` keeps the forked parent's size across exec,
-    so a large test process would be counted as the child's."""
+def _peak_own_memory_mb(argv: list[str], cwd) -> tuple[int, float]:
+    """``interact ARGV`` in a child; its exit code and the peak of its own memory (MB): its
+    peak resident size (VmHWM: ``ru_maxrss`` keeps the forked parent's size across exec)
+    less the libraries' file pages resident at the end (RssFile). Those are clean pages of
+    files such as LLVM's 178 MB library, shared and dropped by the kernel at will, and how
+    many a process maps depends on what the page cache holds (68-98 MB of LLVM's for the
+    same replay: the peak resident size of one replay varied from 193 to 231 MB)."""
     import subprocess
     import sys
 
     code = ("from interact.cli import main\n"
             f"rc = main({argv!r})\n"
-            "hwm = next(x for x in open('/proc/self/status') if x.startswith('VmHWM:'))\n"
-            "print(rc, int(hwm.split()[1]) / 1024)\n")
+            "kb = {x.split(':')[0]: int(x.split()[1]) for x in open('/proc/self/status')\n"
+            "      if x.startswith(('VmHWM:', 'RssFile:'))}\n"
+            "print(rc, (kb['VmHWM'] - kb['RssFile']) / 1024)\n")
     r = subprocess.run([sys.executable, "-c", code], cwd=cwd, capture_output=True, text=True,
                        timeout=900)  # a bound on a hang: a loaded machine is slower
     assert r.returncode == 0 and len(r.stdout.split()) >= 2, (r.stdout, r.stderr)
@@ -177,20 +181,18 @@ def _peak_rss_mb(argv: list[str], cwd) -> tuple[int, float]:
 def test_a_long_csv_log_replays_in_bounded_memory(tmp_path):
     """Issue 12: a 1 M-row log took 1.45 GB (10 M rows 13.9 GB): every row became a dict
     before anything ran. Now the log is streamed: 150,000 rows (1.5 s at 100 kHz, every one
-    delivered to the session) peak within a few MB of what a 1,000-row log takes (the old
-    reader took ~220 MB more for these rows). The base is ~190 MB (numba's runtime, loaded
-    with the world's kernels, ~110 MB of it, two thirds of that LLVM's code paged in), cold
-    cache or warm since the kernels compile in a child: 215 MB lies between the 197 MB these
-    rows peak at and the 245 MB a replay that compiled in-process did."""
+    delivered to the session) take within a few MB of what a 1,000-row log takes (the old
+    reader took ~220 MB more for these rows), ~87 MB of the process's own, cold numba cache
+    or warm, since what the cache lacks compiles in a child (compiled in-process: 145 MB)."""
     peaks = []
     for rows in (1_000, 150_000):
         _write_log(tmp_path / "log.csv", rows, 1e-5)
-        rc, peak = _peak_rss_mb(["replay", "log.csv", "--as-fast-as-possible", "--headless",
-                                 "--quiet", "--tail", "0"], tmp_path)
+        rc, peak = _peak_own_memory_mb(["replay", "log.csv", "--as-fast-as-possible",
+                                        "--headless", "--quiet", "--tail", "0"], tmp_path)
         assert rc == 0
         peaks.append(peak)
     assert peaks[1] - peaks[0] < 30, peaks
-    assert peaks[1] < 215, peaks
+    assert peaks[1] < 120, peaks
 
 
 def test_a_replay_reads_only_the_rows_it_replays(tmp_path, capsys):
