@@ -60,7 +60,8 @@ def rows(a: Applied, tick: int, t: float) -> np.ndarray:
     Compiled (one call per tick: the loop writes them every tick); a force's product with
     ``dt`` is numpy's to the bit."""
     out = np.empty(a.n_routes + max(a.n, 1), ROWS.dtype)
-    return out[:_fill(a.buf, a.n_routes, tick, t, a.dt, out)]
+    m = _fill(a.buf, a.n_routes, tick, t, a.dt, out)
+    return out if m == len(out) else out[:m]  # every route and character acts: no slice
 
 
 def load_kernel() -> None:
