@@ -82,9 +82,9 @@ class Rows:
     def pack(self, rows: Sequence[Any], side: Sequence[Any] = ()) -> bytes:
         """``rows``: flat tuples of scalars in field order (a shaped field's values one by
         one), or structured arrays of this layout."""
-        if len(rows) and isinstance(rows[0], np.ndarray):
-            arr = np.concatenate(rows) if len(rows) > 1 else rows[0]
-            n, body = len(arr), arr.tobytes()
+        if len(rows) and isinstance(rows[0], np.ndarray):  # their bytes joined: numpy's
+            # concatenate of packed structured arrays takes ~6 us an array, tobytes ~0.2
+            n, body = sum(len(a) for a in rows), b"".join([a.tobytes() for a in rows])
         else:
             pack = self.struct.pack
             n, body = len(rows), b"".join([pack(*r) for r in rows])
