@@ -151,17 +151,16 @@ class Recorder:
             self._write_batch(topic)
 
     def maybe_flush(self) -> None:
-        """Each topic's rows go out every ``batch_ms``, one topic per call (the one waiting
-        longest), so no tick packs them all; every ``flush_ms`` (in a call that packed
-        nothing) the chunk is closed and the file flushed (so SIGKILL loses at most
-        ``flush_ms`` + ``batch_ms``)."""
+        """Every ``batch_ms`` each topic's rows go out, all in one call (packing is cheap:
+        a few µs a topic, so one tick in ten pays for them rather than one in three); every
+        ``flush_ms`` (in a call that packed nothing) the chunk is closed and the file flushed
+        (so SIGKILL loses at most ``flush_ms`` + ``batch_ms``)."""
         if self._writer is None:
             return
         now = time.perf_counter()
-        rows = self._rows
-        if rows and now - self._last_batch >= BATCH_MS * 1e-3 / len(rows):
+        if self._rows and now - self._last_batch >= BATCH_MS * 1e-3:
             self._last_batch = now
-            self._write_batch(next(iter(rows)))
+            self._write_batches()
         elif now - self._last_flush >= self.flush_ms * 1e-3:
             self._last_flush = now  # what is still pending goes in the next chunk
             self._guard(self._writer.flush)

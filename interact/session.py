@@ -505,8 +505,8 @@ class Session:
             if rec is not None:
                 rec.add_row(APPLIED, t_loop_ns, channels.applied.rows(applied, tick, t_loop))
         if self.steps % state_every == 0 and rec is not None:
-            rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(), tick, t_loop,
-                                                             world.contacts()))
+            rec.add_row(STATE, t_loop_ns, channels.state.rows(world.state(copy=False), tick,
+                                                             t_loop, world.contacts()))
         if self.steps % self._scene_every == 0 and rec is not None:
             for topic, msg in self._foxglove_messages(t_loop, rec.t0_unix_ns + t_loop_ns):
                 rec.write(topic, t_loop_ns, msg)
@@ -738,7 +738,7 @@ class Session:
         fresh = status is not None and status is not self._status_shown
         self._status_shown = status
         self.snapshot.publish(
-            tick=self.tick, sim_time=self.world.time, state=self.world.state(),
+            tick=self.tick, sim_time=self.world.time, state=self.world.state(copy=False),
             force=self.world.held_force, point=self.world.held_point,
             connected=np.array([s.connected for s in self.slots]),
             device_rate_hz=np.array([s.rate_hz for s in self.slots]),

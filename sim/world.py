@@ -443,17 +443,22 @@ class World:
         kin.support.normal[:], kin.support.point[:] = support.normal, support.point
 
     # -- outputs ------------------------------------------------------------------------
-    def state(self) -> CharacterState:
-        kin = Kinematics(self._kbuf.copy())
+    def state(self, copy: bool = True) -> CharacterState:
+        """The characters now. ``copy=False``: views of the world's arrays, valid until the
+        next step, for a reader that copies what it needs at once (the loop's snapshot and
+        state rows: no copy and ten views made per call)."""
+        kin = Kinematics(self._kbuf.copy()) if copy else self._kin
         n = self.n
         ctrl_state = (
-            self.controller.state.copy() if self.controller is not None
+            self.controller.state if self.controller is not None
             else np.full(n, UPRIGHT, dtype=np.int64)
         )
+        behavior = self.ai.behavior
+        if copy:
+            ctrl_state, behavior = ctrl_state.copy(), behavior.copy()
         return CharacterState(
             time=self.time, r=kin.r, rdot=kin.v, theta=kin.theta, theta_dot=kin.theta_dot,
-            quat=kin.quat, rot=kin.rot, omega=kin.omega, state=ctrl_state,
-            behavior=self.ai.behavior.copy(),
+            quat=kin.quat, rot=kin.rot, omega=kin.omega, state=ctrl_state, behavior=behavior,
         )
 
     def contacts(self) -> Contacts:
