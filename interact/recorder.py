@@ -118,16 +118,12 @@ class Recorder:
     def add_row(self, topic: str, t_ns: int, row: Any, publish_ns: int | None = None) -> None:
         """One row (a tuple, or a structured array of rows) of a rows channel; it goes out
         with the channel's next batch."""
-        self._pending(topic, t_ns, publish_ns).append(row)
-        self.messages += 1 if type(row) is tuple else len(row)
-
-    def _pending(self, topic: str, t_ns: int, publish_ns: int | None = None) -> list[Any]:
-        """The topic's rows waiting for its next batch (a new batch starts at ``t_ns``)."""
         pending = self._rows.get(topic)
-        if pending is None:
+        if pending is None:  # a new batch starts at ``t_ns``
             pending = self._rows[topic] = []
             self._first_ns[topic] = (t_ns, t_ns if publish_ns is None else publish_ns)
-        return pending
+        pending.append(row)
+        self.messages += 1 if type(row) is tuple else len(row)
 
     def side_index(self, topic: str, value: Any) -> int:
         """Where ``value`` (a row's variable part) sits in the topic's next batch: the same

@@ -1099,7 +1099,7 @@ class Display:
                         self._locked(turn)[i, k], turn[i, k], foot)
         w = self.weight[i, k][:, None]
         out = local.copy()
-        for j in (self.uppers[k], np.array([limbs[m].mid for m in k]), self.ends[k]):
+        for j in (self.uppers[k], self.mids[k], self.ends[k]):
             out[i, j] = rot.slerp(free[i, j], held[i, j], w)
         return out
 
@@ -1188,7 +1188,7 @@ class Display:
         h = self._heights(pts)
         changed = False
         for k in self.feet:
-            sole, end, mid = self.contacts[k], self.ends[k], self.skel.limbs[k].mid
+            sole, end, mid = self.contacts[k], self.ends[k], self.mids[k]
             if len(sole) < 2:
                 continue
             hs = np.sort(h[:, sole], axis=1)
