@@ -359,8 +359,6 @@ class Session:
         state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
         self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
         collector = Collector() if pacer is not None else None  # a paced loop's own GC
-        if collector is not None:
-            collector.__enter__()
         idle = collector.collect if collector is not None else None
         wall0 = time.perf_counter_ns()
         if live:
@@ -372,58 +370,55 @@ class Session:
             self._t0_unix_fix(wall0)
         self._event("started", None, f"{opts.source}; scheduling {self.scheduling}",
                     t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
-        self._sample_state()
         next_status = wall0 + 1_000_000_000
         end_wall = None if (opts.duration is None or not live) else \
             wall0 + round(opts.duration * 1e9)
         error = None
         snap_every = opts.loop.snapshot_every
         self.stats.update_rate(wall0)
-        try:
-            while not self._stop.is_set():
-                if max_ticks is not None and self.tick >= max_ticks:
-                    self.stop_reason = self.stop_reason or "end"
-                    break
-                if pacer is not None:
-                    tt = pacer.wait(idle)
-                    self.stats.record(tt)
-                    now = tt.start_ns
-                    if tt.dropped:
-                        self._event("overrun", None, f"{tt.dropped} ticks dropped, "
-                                    f"{tt.lateness_ns / 1e3:.0f} us late")
-                else:
-                    now = time.perf_counter_ns()
-                if end_wall is not None and now >= end_wall:
-                    self.stop_reason = "duration"
-                    break
-                t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
-                try:
-                    self._tick(t_loop_ns, state_every)
-                except UserError as exc:  # the world went unstable, an output failed
-                    error = str(exc)
-                    self.stop_reason = "error"
-                    self._event("error", None, error)
-                    break
-                self.tick += 1
-                if self.snapshot is not None and self.tick % snap_every == 0:
-                    self._publish()
-                if self.recorder is not None:
-                    self.recorder.maybe_flush()
-                    if self.recorder.error:
-                        error = self.recorder.error
-                        self.stop_reason = "recording failed"
+        try:  # a failure from here on still ends the session: GC back on, recording closed
+            with collector or contextlib.nullcontext():
+                self._sample_state()
+                while not self._stop.is_set():
+                    if max_ticks is not None and self.tick >= max_ticks:
+                        self.stop_reason = self.stop_reason or "end"
                         break
-                if now >= next_status:
-                    next_status = now + 1_000_000_000
-                    self._status(now, t_loop_ns)
-                if self.on_tick is not None:
-                    self.on_tick(self)
-                self.stats.record_work(time.perf_counter_ns() - now,
-                                       self.world.mj_step_ns if not self.paused else 0)
+                    if pacer is not None:
+                        tt = pacer.wait(idle)
+                        self.stats.record(tt)
+                        now = tt.start_ns
+                        if tt.dropped:
+                            self._event("overrun", None, f"{tt.dropped} ticks dropped, "
+                                        f"{tt.lateness_ns / 1e3:.0f} us late")
+                    else:
+                        now = time.perf_counter_ns()
+                    if end_wall is not None and now >= end_wall:
+                        self.stop_reason = "duration"
+                        break
+                    t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
+                    self._tick(t_loop_ns, state_every)
+                    self.tick += 1
+                    if self.snapshot is not None and self.tick % snap_every == 0:
+                        self._publish()
+                    if self.recorder is not None:
+                        self.recorder.maybe_flush()
+                        if self.recorder.error:
+                            error = self.recorder.error
+                            self.stop_reason = "recording failed"
+                            break
+                    if now >= next_status:
+                        next_status = now + 1_000_000_000
+                        self._status(now, t_loop_ns)
+                    if self.on_tick is not None:
+                        self.on_tick(self)
+                    self.stats.record_work(time.perf_counter_ns() - now,
+                                           self.world.mj_step_ns if not self.paused else 0)
+        except UserError as exc:  # the world went unstable, an output (--out) failed
+            error = str(exc)
+            self.stop_reason = "error"
+            self._event("error", None, error)
         finally:
             wall_s = (time.perf_counter_ns() - wall0) / 1e9
-            if collector is not None:
-                collector.__exit__()
             result = self._finish(wall_s, error)
         return result
 

@@ -211,3 +211,38 @@ def test_unwritable_recording_path_is_refused_at_start(tmp_path, cli):
     assert r.returncode == 2
     assert r.stderr.strip() == (f"interact: error: --record {blocker / 'x.mcap'}: cannot "
                                 f"write: {blocker} is a file, not a directory")
+
+
+@pytest.mark.parametrize("fails_at", [0, 3], ids=["first sample, before any tick",
+                                                  "mid-session"])
+def test_a_full_disk_under_out_ends_the_session_with_gc_on_and_the_recording_closed(
+        tmp_path, cfg, monkeypatch, fails_at):
+    """``--out`` cannot be written (ENOSPC), also on its first row, which the loop writes
+    before its first tick: one line naming --out, no partial CSV, the recording still closed
+    whole (with the error), and Python's automatic GC on again after the paced loop."""
+    import errno
+    import gc
+
+    from sim.trajectory import TrajectoryWriter
+
+    real, calls = TrajectoryWriter.write, [0]
+
+    def write(self, *args, **kw):
+        calls[0] += 1
+        if calls[0] > fails_at:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, *args, **kw)
+
+    monkeypatch.setattr(TrajectoryWriter, "write", write)
+    out, rec = tmp_path / "traj.csv", tmp_path / "s.mcap"
+    opts = SessionOptions(sim=cfg, clock="sim", speed=1.0, duration=0.3, record=str(rec),
+                          trajectory_out=str(out), trajectory_rate_hz=50)
+    result = Session(opts).run()
+    assert result.error == f"--out {out}: cannot write: No space left on device; nothing " \
+                           "was written there"
+    assert result.stop_reason == "error" and gc.isenabled()
+    assert not out.exists() and list(tmp_path.iterdir()) == [rec]
+    got = read_recording(rec)
+    assert not got.truncated
+    assert [e["message"] for e in got.topic("/session/events") if e["kind"] == "error"] == \
+        [result.error]
