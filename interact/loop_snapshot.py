@@ -1,8 +1,12 @@
 """The loop's state in shared memory: how the loop process shows the renderer what is going on.
 
-The loop writes; any number of readers (the window, a status printer, a benchmark) read
+The loop writes; any number of readers (the window, a video writer, a benchmark) read
 without ever blocking it. A sequence counter (seqlock) makes reads consistent: the writer
 makes it odd, writes, makes it even; a reader copies and retries if it saw it odd or changed.
+The loop writes a snapshot only when a reader has asked for one since the last (a counter
+in the header the readers bump; :meth:`SnapshotBuffer.read` with ``fresh_s`` asks and waits
+for it): a window drawing 60 frames a second costs the loop 60 snapshots, not one every few
+ticks, a session nobody watches none, and what is drawn is at most a tick old.
 
 What a :class:`LoopSnapshot` holds (world frame, SI): for each of N characters ``r``, ``rdot``,
 ``theta``, ``theta_dot``, ``quat`` (w, x, y, z, world-from-S_r), ``state`` and ``behavior``
@@ -25,6 +29,7 @@ published only with some snapshots (the window's frame rate is enough) and stays
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 from typing import Any
@@ -64,9 +69,10 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
 )
 # proxy_state of a device: no proxy (a force device), released, coupled
 NO_PROXY, RELEASED, COUPLED = 0, 1, 2
-# header: seq, tick, n, d, paused, overruns, status_len, running, pushes, replays, replaying;
-# then f8: sim_time, rate, p99, push_t, the rate the loop is asked for
-_HEAD_I, _HEAD_F = 11, 5
+# header: seq, tick, n, d, paused, overruns, status_len, running, pushes, replays, replaying,
+# wanted (the readers' requests); then f8: sim_time, rate, p99, push_t, the rate asked for
+_HEAD_I, _HEAD_F = 12, 5
+_WANTED = 11
 
 
 @dataclass
@@ -140,6 +146,9 @@ class SnapshotBuffer:
         self._hf = np.ndarray((_HEAD_F,), np.float64, buf, 8 * _HEAD_I)
         self._a = {k: np.ndarray(shape, dt, buf, off) for k, (off, dt, shape) in layout.items()}
         self._status = np.ndarray((_STATUS_BYTES,), np.uint8, buf, size - _STATUS_BYTES)
+        # the readers' request counter, as the loop reads it every tick (a Python int)
+        self._wanted = buf[8 * _WANTED:8 * _WANTED + 8].cast("q")
+        self._served = 0  # the request count the last snapshot answered
         if create:
             self._hi[:] = 0
             self._hi[2], self._hi[3] = n_characters, n_devices
@@ -150,6 +159,10 @@ class SnapshotBuffer:
         return self.shm.name
 
     # -- writer -------------------------------------------------------------------------
+    def wanted(self) -> bool:
+        """Whether a reader asked for a snapshot since the last one was written."""
+        return self._wanted[0] != self._served
+
     def publish(self, *, tick: int, sim_time: float, state: Any, force: np.ndarray,
                 point: np.ndarray, connected: np.ndarray, device_rate_hz: np.ndarray,
                 route_force: np.ndarray, route_point: np.ndarray,
@@ -164,6 +177,7 @@ class SnapshotBuffer:
         so do the ``contacts`` (``World.contacts()``) when not given.
         ``push``: (pushes, replays, replaying, push_t) of the last push."""
         hi, a = self._hi, self._a
+        self._served = self._wanted[0]  # a request from now on asks for the next one
         hi[0] += 1  # odd: writing
         hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
         hi[8], hi[9], hi[10] = push[0], push[1], int(push[2])
@@ -203,9 +217,19 @@ class SnapshotBuffer:
         self._hi[0] += 1
 
     # -- reader -------------------------------------------------------------------------
-    def read(self, retries: int = 1000) -> LoopSnapshot | None:
-        """A consistent copy, or None if the writer has published nothing yet."""
+    def read(self, retries: int = 1000, fresh_s: float = 0.0) -> LoopSnapshot | None:
+        """A consistent copy, or None if the writer has published nothing yet.
+        ``fresh_s`` > 0: ask the loop for a snapshot and wait up to that long for one written
+        after the asking (else the last there is: the loop is behind, paused in a debugger
+        or gone)."""
         hi = self._hi
+        if fresh_s > 0:
+            seq = int(hi[0])
+            newer = seq + (2 if seq % 2 == 0 else 3)  # one begun after the request, done
+            hi[_WANTED] += 1
+            deadline = time.perf_counter() + fresh_s
+            while hi[0] < newer and time.perf_counter() < deadline:
+                time.sleep(1e-4)
         for _ in range(retries):
             seq = int(hi[0])
             if seq == 0:
@@ -231,6 +255,7 @@ class SnapshotBuffer:
         return None
 
     def close(self) -> None:
+        self._wanted.release()
         self._a.clear()
         self._hi = self._hf = self._status = None  # type: ignore[assignment]
         self.shm.close()

@@ -15,6 +15,8 @@ from common.errors import UserError
 from interact.session import Session, SessionResult
 from interact.session_config import SessionOptions
 
+SNAPSHOT_WAIT_S = 0.005  # a few ticks: a loop further behind shows its last snapshot
+
 
 def _child_main(opts: SessionOptions, shm_name: str, n_dev: int, commands: Any,
                 results: Any, feeds: dict[str, Any]) -> None:
@@ -94,7 +96,9 @@ class SessionProcess:
                     return ("error", "session process did not start in time")
 
     def snapshot(self):
-        return self.snap.read()
+        """The loop now: asked for, and written by the loop's next tick (waited for up to
+        ``SNAPSHOT_WAIT_S``; else the last one written, or None before the first)."""
+        return self.snap.read(fresh_s=SNAPSHOT_WAIT_S)
 
     def send(self, command: str) -> None:
         """``stop``, ``pause``, ``resume``, ``reset``, ``replay`` (the last push) or

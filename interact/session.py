@@ -51,6 +51,7 @@ from interact.rate import advice, cost_of
 from interact.recorder import FORMAT, Recorder
 from interact.router import Applied, Router
 from interact.session_config import DeviceEntry, SessionOptions, session_coupling
+from sim.contacts import Contacts
 from sim.coupling import proxies
 from sim.state import CharacterState
 from sim.world import World
@@ -58,7 +59,7 @@ from sim.world import World
 APPLIED, FEEDBACK, STATE, EVENTS, LOOP = (c.CHANNEL.topic for c in (
     channels.applied, channels.feedback, channels.state, channels.events, channels.loop))
 COUPLED_KINDS = ("handle", "pose")  # devices that act through a proxy body, not a route
-CONTACTS_EVERY = 4  # snapshots per contacts published (the overlay's ~60 Hz, not per tick)
+CONTACTS_TICKS = 16  # ticks between the contacts of snapshots (the overlay's ~60 Hz)
 
 
 @dataclass(eq=False)
@@ -170,7 +171,7 @@ class Session:
         self._pacer: Pacer | None = None
         self._last_status: dict[str, Any] | None = None
         self._status_shown: dict[str, Any] | None = None
-        self._published = 0  # snapshots published
+        self._contacts_due = 0  # the tick from which a snapshot carries the contacts again
         paced = opts.clock == "wall" or opts.speed is not None
         self.realtime = Realtime(fifo=opts.clock == "wall" and opts.loop.realtime) \
             if paced else None
@@ -374,7 +375,7 @@ class Session:
         end_wall = None if (opts.duration is None or not live) else \
             wall0 + round(opts.duration * 1e9)
         error = None
-        snap_every = opts.loop.snapshot_every
+        snapshot, snap_every, next_snapshot = self.snapshot, opts.loop.snapshot_every, 0
         self.stats.update_rate(wall0)
         try:  # a failure from here on still ends the session: GC back on, recording closed
             with collector or contextlib.nullcontext():
@@ -398,7 +399,9 @@ class Session:
                     t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
                     self._tick(t_loop_ns, state_every)
                     self.tick += 1
-                    if self.snapshot is not None and self.tick % snap_every == 0:
+                    if snapshot is not None and self.tick >= next_snapshot and \
+                            snapshot.wanted():  # a reader asked: it waits for this one
+                        next_snapshot = self.tick + snap_every
                         self._publish()
                     if self.recorder is not None:
                         self.recorder.maybe_flush()
@@ -747,9 +750,15 @@ class Session:
             status=status if fresh else None, devices=self._device_snapshot(),
             push=(lp.pushes, lp.replays, lp.replaying, lp.t0),
             target_rate_hz=1.0 / self.dt,
-            contacts=self.world.contacts() if self._published % CONTACTS_EVERY == 0 or
-            not running else None)
-        self._published += 1
+            contacts=self._snapshot_contacts(running))
+
+    def _snapshot_contacts(self, running: bool) -> Contacts | None:
+        """The contacts for this snapshot, or None (the last published stay): at most every
+        ``CONTACTS_TICKS`` ticks, and with the last snapshot."""
+        if running and self.tick < self._contacts_due:
+            return None
+        self._contacts_due = self.tick + CONTACTS_TICKS
+        return self.world.contacts()
 
     def _device_snapshot(self) -> dict[str, np.ndarray]:
         """The per-device snapshot fields: switched off, and the proxies of handles."""

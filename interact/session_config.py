@@ -31,7 +31,8 @@ class LoopSettings:
                                doc="late ticks run back to back, then dropped")
     realtime: bool = setting(True, doc="ask for SCHED_FIFO (wall clock only; falls back "
                                        "quietly)")
-    snapshot_every: int = setting(4, min=1, doc="ticks between shared-memory snapshots")
+    snapshot_every: int = setting(4, min=1, doc="ticks at least between shared-memory "
+                                                "snapshots (each one a reader asked for)")
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from devices.drivers.mouse import Poke
 from interact.loop_snapshot import SnapshotBuffer
 from interact.process import SessionProcess
 from interact.recorder import read_recording
+from interact.session import Session
 from interact.session_config import DeviceEntry, SessionOptions
 from sim.state import CharacterState
 
@@ -94,3 +95,73 @@ def test_session_process_snapshots_commands_and_mouse(tmp_path, cfg):
         "character": 1, "point_body": [0.0, 0.3, 0.12], "frame": "world"}
     commands = [e["message"] for e in r.topic("/session/events") if e["kind"] == "command"]
     assert commands == ["pause", "resume"]
+
+
+def test_the_loop_writes_a_snapshot_only_when_a_reader_asked_for_one(cfg):
+    """No reader, no snapshot work in the ticks; a request is answered by the next tick
+    (no sooner than ``snapshot_every`` after the last one), two requests before it by one
+    snapshot, and the session's end writes its last one."""
+    buf = SnapshotBuffer(1, 0)
+    reader = SnapshotBuffer(1, 0, name=buf.name, create=False)
+    seen: dict[int, int] = {}  # tick the loop had run -> snapshots written so far
+
+    def hook(session) -> None:
+        seen[session.tick] = int(reader._hi[0]) // 2
+        if session.tick in (100, 102, 103, 300):
+            reader._hi[11] += 1  # what read(fresh_s=...) does, without waiting
+
+    try:
+        opts = SessionOptions(sim=cfg, clock="sim", speed=None, max_ticks=400)
+        Session(opts, snapshot=buf, on_tick=hook).run()
+        assert seen[100] == 0 and max(seen) == 400
+        assert not buf.wanted()
+        # 100 -> written in tick 101; 102 and 103 -> one, at 105 (4 ticks after 101); 300 -> 301
+        assert [t for t in range(2, 401) if seen[t] > seen[t - 1]] == [101, 105, 301]
+        last = reader.read()
+        assert last.tick == 400 and not last.running and int(reader._hi[0]) == 2 * 4
+    finally:
+        reader.close()
+        buf.close()
+
+
+def test_a_fresh_read_waits_for_the_snapshot_it_asked_for():
+    """``read(fresh_s=...)`` asks, then returns a snapshot written after the asking; with no
+    writer answering it gives up after ``fresh_s`` with the last one there."""
+    import threading
+
+    buf = SnapshotBuffer(1, 1)
+    reader = SnapshotBuffer(1, 1, name=buf.name, create=False)
+    z = np.zeros((1, 3))
+    state = CharacterState(time=0.0, r=z, rdot=z, theta=z, theta_dot=z,
+                           quat=np.array([[1.0, 0, 0, 0]]), rot=np.eye(3)[None], omega=z,
+                           state=np.zeros(1, np.int64), behavior=np.zeros(1, np.int64))
+    kw = dict(sim_time=0.0, state=state, force=np.zeros((1, 3)), point=np.zeros((1, 3)),
+              connected=np.ones(1), device_rate_hz=np.zeros(1), route_force=np.zeros((1, 3)),
+              route_point=np.zeros((1, 3)), route_character=np.zeros(1, np.int64),
+              route_active=np.zeros(1, bool), loop_rate_hz=0.0, lateness_p99_us=0.0,
+              overruns=0, paused=False)
+    stop = threading.Event()
+
+    def loop() -> None:  # a writer that answers requests, as the session's loop does
+        tick = 0
+        while not stop.is_set():
+            tick += 1
+            if buf.wanted():
+                buf.publish(tick=tick, **kw)
+            time.sleep(1e-3)
+
+    try:
+        assert reader.read(fresh_s=0.01) is None  # nobody writes yet
+        buf.publish(tick=-1, **kw)
+        assert reader.read(fresh_s=0.01).tick == -1  # still nobody answers: the last one
+        writer = threading.Thread(target=loop)
+        writer.start()
+        try:
+            ticks = [reader.read(fresh_s=1.0).tick for _ in range(3)]
+        finally:
+            stop.set()
+            writer.join()
+        assert ticks[0] > 0 and ticks[0] < ticks[1] < ticks[2]
+    finally:
+        reader.close()
+        buf.close()
