@@ -74,37 +74,30 @@ class Contacts:
 
 
 def read_contacts(model: mujoco.MjModel, data: mujoco.MjData, layout: ModelLayout,
-                  controller: Controller | None, support: Support,
-                  geom_owner: np.ndarray) -> Contacts:
+                  controller: Controller | None, support: Support, geom_owner: np.ndarray,
+                  kin: np.ndarray | None = None) -> Contacts:
     """The characters' contacts after the last step (``geom_owner``: the character owning
     each geom, N for none) and their centres of pressure (``support``: the f_N and α the
-    controller read)."""
+    controller read). With ``kin``, the world's physics reading that ``support`` views
+    (sim.kernels' layout), by the compiled :func:`sim.kernels.contacts` (a recording reads
+    the contacts 100 times a second: ~25 µs of numpy each, 4 compiled); else by the numpy
+    here, its reference (they agree to the bit)."""
     n = layout.n_characters
     point = np.zeros((n, CONTACT_SLOTS, 3))
     force = np.zeros((n, CONTACT_SLOTS, 3))
-    ncon = data.ncon
-    if ncon:
+    if kin is not None:
+        from sim import kernels
+
+        cop, foot, normal = np.empty((n, 2)), np.empty((n, 2)), np.empty(n)
         con = data.contact
-        adr = con.efc_address
-        fn = data.efc_force[adr]  # address -1 (no constraint, no force) read the last: zeroed
-        fn[adr < 0] = 0.0
-        owner = geom_owner[con.geom]  # (C, 2)
-        who, which, sign = owner[:, 1], np.arange(ncon), np.ones(ncon)
-        if np.count_nonzero(owner[:, 0] < n):  # a character as geom 1 too (another's, an
-            # object's partner): each contact once per character in it, reversed on geom 1
-            who = np.concatenate([who, owner[:, 0]])
-            which = np.concatenate([which, which])
-            sign = np.concatenate([sign, -sign])
-        f = fn[which]
-        keep = np.flatnonzero((who < n) & (f > 0.0))
-        order = keep[np.lexsort((-f[keep], who[keep]))]  # by character, the strongest first
-        who, which = who[order], which[order]
-        rank = np.arange(len(who)) - np.searchsorted(who, who)
-        slot = rank < CONTACT_SLOTS
-        who, which, rank = who[slot], which[slot], rank[slot]
-        point[who, rank] = con.pos[which]
-        # MuJoCo's normal points from geom 1 to geom 2: the force on geom 2's owner
-        force[who, rank] = con.frame[which, :3] * (fn[which] * sign[order][slot])[:, None]
+        ctrl = controller
+        kernels.contacts(con.geom, con.pos, con.frame, con.efc_address, data.efc_force,
+                         geom_owner, kin, _NO_STATE if ctrl is None else ctrl.state,
+                         _NO_XZ if ctrl is None else ctrl.cop,
+                         _NO_XZ if ctrl is None else ctrl.foot, point, force, cop, normal, foot)
+        return Contacts(point, force, cop, normal, foot)
+    if data.ncon:
+        _contact_slots(data.contact, data.efc_force, geom_owner, point, force)
     cop = support.point[:, ::2].copy()
     foot = cop.copy()
     if controller is not None:
@@ -112,3 +105,32 @@ def read_contacts(model: mujoco.MjModel, data: mujoco.MjData, layout: ModelLayou
         cop[balancing] = controller.cop[balancing]
         foot = controller.foot.copy()
     return Contacts(point, force, cop, support.normal.copy(), foot)
+
+
+_NO_STATE, _NO_XZ = np.zeros(0, np.int64), np.zeros((0, 2))  # no controller, for the kernel
+
+
+def _contact_slots(con: mujoco._structs._MjContactList, efc_force: np.ndarray,
+                   geom_owner: np.ndarray, point: np.ndarray, force: np.ndarray) -> None:
+    """Per character its strongest contacts, into ``point`` and ``force`` (zeros)."""
+    n, ncon = len(point), len(con.geom)
+    adr = con.efc_address
+    fn = efc_force[adr]  # address -1 (no constraint, no force) read the last: zeroed
+    fn[adr < 0] = 0.0
+    owner = geom_owner[con.geom]  # (C, 2)
+    who, which, sign = owner[:, 1], np.arange(ncon), np.ones(ncon)
+    if np.count_nonzero(owner[:, 0] < n):  # a character as geom 1 too (another's, an
+        # object's partner): each contact once per character in it, reversed on geom 1
+        who = np.concatenate([who, owner[:, 0]])
+        which = np.concatenate([which, which])
+        sign = np.concatenate([sign, -sign])
+    f = fn[which]
+    keep = np.flatnonzero((who < n) & (f > 0.0))
+    order = keep[np.lexsort((-f[keep], who[keep]))]  # by character, the strongest first
+    who, which = who[order], which[order]
+    rank = np.arange(len(who)) - np.searchsorted(who, who)
+    slot = rank < CONTACT_SLOTS
+    who, which, rank = who[slot], which[slot], rank[slot]
+    point[who, rank] = con.pos[which]
+    # MuJoCo's normal points from geom 1 to geom 2: the force on geom 2's owner
+    force[who, rank] = con.frame[which, :3] * (fn[which] * sign[order][slot])[:, None]

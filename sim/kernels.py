@@ -292,6 +292,56 @@ def read_physics(xpos, xquat, xmat, qvel, geom, pos, efc_adr, efc_force, geom_ow
     return False
 
 
+@njit(cache=True)
+def contacts(geom, pos, frame, efc_adr, efc_force, geom_owner, kin, state, ctrl_cop, ctrl_foot,
+             point, force, cop, normal, foot) -> None:
+    """sim.contacts.read_contacts, into ``point``, ``force`` (N, K, 3), ``cop``, ``foot``
+    (N, 2) and ``normal`` (N,): per character its K strongest contacts with a positive
+    normal force, in MuJoCo's order where two are equally strong, those where it is geom 2
+    (the force on it along MuJoCo's normal) before those where it is geom 1 (reversed), as
+    the numpy's lexsort, slot by slot (``geom_owner``: each geom's character, N for none);
+    the floor's f_N and α from ``kin`` (the world's physics reading), and where a controller
+    is (``state`` not empty) its CoP while it balances and its stance foot."""
+    n, k_max = point.shape[0], point.shape[1]
+    point[:] = 0.0
+    force[:] = 0.0
+    best = np.zeros((n, k_max))  # the normal forces in the slots so far
+    used = np.zeros(n, np.int64)
+    ncon = geom.shape[0]
+    for e in range(2 * ncon):  # entries: each contact for geom 2's owner, then for geom 1's
+        c = e % ncon
+        i = geom_owner[geom[c, 1]] if e < ncon else geom_owner[geom[c, 0]]
+        f = efc_force[efc_adr[c]] if efc_adr[c] >= 0 else 0.0
+        if i >= n or not f > 0.0:
+            continue
+        m = used[i]
+        at = m  # after every slot at least as strong (a tie keeps the earlier entry first)
+        while at > 0 and best[i, at - 1] < f:
+            at -= 1
+        if at >= k_max:
+            continue
+        for j in range(min(m, k_max - 1), at, -1):  # the weaker ones move down a slot
+            best[i, j] = best[i, j - 1]
+            for a in range(3):
+                point[i, j, a] = point[i, j - 1, a]
+                force[i, j, a] = force[i, j - 1, a]
+        used[i] = min(m + 1, k_max)
+        best[i, at] = f
+        signed = f if e < ncon else f * -1.0
+        for a in range(3):
+            point[i, at, a] = pos[c, a]
+            force[i, at, a] = frame[c, a] * signed
+    for i in range(n):
+        normal[i] = kin[i, KIN_FN]
+        cop[i, 0], cop[i, 1] = kin[i, KIN_ALPHA], kin[i, KIN_ALPHA + 2]
+        if len(state):
+            if state[i] == UPRIGHT and normal[i] > 0.0:
+                cop[i, 0], cop[i, 1] = ctrl_cop[i, 0], ctrl_cop[i, 1]
+            foot[i, 0], foot[i, 1] = ctrl_foot[i, 0], ctrl_foot[i, 1]
+        else:
+            foot[i, 0], foot[i, 1] = cop[i, 0], cop[i, 1]
+
+
 # -- the law ---------------------------------------------------------------------------------------
 @njit(cache=True)
 def control(t, kin, p, state, since, foot, swing_end, lost, cop, stand_axis, stand_angle,

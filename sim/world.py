@@ -26,7 +26,7 @@ from sim import kernels
 from sim import model as _model
 from sim.ai import CharacterAI
 from sim.config import TABLES, SimConfig
-from sim.contacts import Contacts, read_contacts
+from sim.contacts import CONTACT_SLOTS, Contacts, read_contacts
 from sim.controller import Controller, Kinematics, Support
 from sim.impacts import Impact, impact_geometry, impact_problem
 from sim.model import ProxyBody, build_model
@@ -113,6 +113,11 @@ class World:
         if not self.reference:  # the kernels a step calls, compiled (or loaded from the
             # disk cache) now, without running them: never in a step (a live tick)
             kernels.compile_for(kernels.read_physics, self._physics_args(), strided=(4, 5, 6))
+            con, xyz, xz = self.data.contact, np.zeros((n, CONTACT_SLOTS, 3)), np.zeros((n, 2))
+            kernels.compile_for(kernels.contacts, (
+                con.geom, con.pos, con.frame, con.efc_address, self.data.efc_force,
+                self._geom_owner, self._kbuf, np.zeros(n, np.int64), xz, xz, xyz, xyz, xz,
+                np.zeros(n), xz), strided=(0, 1, 2, 3))
             if self._params is not None:
                 kernels.compile_for(kernels.control, self._control_args(0.0))
         self._read_physics(0.0)
@@ -465,7 +470,8 @@ class World:
         """The characters' contacts and centres of pressure after the last step
         (:mod:`sim.contacts`): for a viewer, read when it is drawn or recorded."""
         return read_contacts(self.model, self.data, self.layout, self.controller,
-                             self._support, self._geom_owner)
+                             self._support, self._geom_owner,
+                             None if self.reference else self._kbuf)
 
     def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (K, 3) and orientations (K, 4) of the extra objects."""

@@ -113,3 +113,70 @@ def test_reading_the_contacts_changes_nothing_and_they_flatten_to_the_csv_column
     for name in ("point", "force", "cop", "normal", "foot"):
         assert np.array_equal(getattr(back, name), getattr(c, name)), name
     assert back.point.shape == (3, CONTACT_SLOTS, 3)
+
+
+def _both(world: World) -> tuple[Contacts, Contacts]:
+    """The world's contacts as it reads them (compiled) and by the numpy reference."""
+    from sim.contacts import read_contacts
+
+    return world.contacts(), read_contacts(world.model, world.data, world.layout,
+                                           world.controller, world._support,
+                                           world._geom_owner)
+
+
+def _assert_same(a: Contacts, b: Contacts, where: str) -> None:
+    for name in ("point", "force", "cop", "normal", "foot"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), (where, name)
+
+
+def test_the_compiled_contacts_are_the_numpy_ones_to_the_bit_on_random_contact_lists():
+    """sim.kernels.contacts against the numpy reference on made-up contact lists: more
+    contacts than slots, ties, characters as geom 1 and 2, unowned geoms, zero and negative
+    forces, contacts without a constraint (address -1)."""
+    from types import SimpleNamespace
+
+    from sim import kernels
+    from sim.contacts import _contact_slots
+
+    rng = np.random.default_rng(7)
+    n, ngeom = 3, 12
+    for trial in range(400):
+        owner = rng.integers(0, n + 1, ngeom)  # n: no character's
+        ncon, nefc = int(rng.integers(0, 25)), 40
+        con = SimpleNamespace(geom=rng.integers(0, ngeom, (ncon, 2)),
+                              pos=rng.normal(size=(ncon, 3)), frame=rng.normal(size=(ncon, 9)),
+                              efc_address=rng.integers(-1, nefc, ncon))
+        efc_force = rng.choice([-1.0, 0.0, 0.5, 2.0, 2.0, 7.25], nefc)  # ties on purpose
+        want_p, want_f = np.zeros((n, CONTACT_SLOTS, 3)), np.zeros((n, CONTACT_SLOTS, 3))
+        if ncon:
+            _contact_slots(con, efc_force, owner, want_p, want_f)
+        kin = rng.normal(size=(n, kernels.KIN_WIDTH))
+        state = rng.integers(0, 4, n)
+        ctrl_cop, ctrl_foot = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+        got = [np.full((n, CONTACT_SLOTS, 3), np.nan), np.full((n, CONTACT_SLOTS, 3), np.nan),
+               np.empty((n, 2)), np.empty(n), np.empty((n, 2))]
+        kernels.contacts(con.geom, con.pos, con.frame, con.efc_address, efc_force, owner,
+                         kin, state, ctrl_cop, ctrl_foot, *got)
+        assert np.array_equal(got[0], want_p) and np.array_equal(got[1], want_f), trial
+        balancing = (state == UPRIGHT) & (kin[:, kernels.KIN_FN] > 0)
+        alpha = kin[:, [kernels.KIN_ALPHA, kernels.KIN_ALPHA + 2]]
+        assert np.array_equal(got[2], np.where(balancing[:, None], ctrl_cop, alpha))
+        assert np.array_equal(got[3], kin[:, kernels.KIN_FN])
+        assert np.array_equal(got[4], ctrl_foot)
+
+
+def test_the_world_reads_the_contacts_compiled_as_the_numpy_reads_them():
+    """Three characters close together with contacts between them, one pushed into the
+    others and falling: at every step the world's (compiled) contacts are the reference's."""
+    cfg = load_sim_config()
+    cfg = replace(cfg, world=replace(cfg.world, spacing=0.5, character_contacts=True))
+    world = World(cfg, 3)
+    world.schedule_impact(parse_impact("at=0.1,force=strong,h=1.0,pos=0,dir=90,id=1", cfg, 3))
+    between = 0
+    for k in range(2000):
+        world.step()
+        _assert_same(*_both(world), f"step {k}")
+        if world.data.ncon:
+            owner = world._geom_owner[world.data.contact.geom]
+            between += int(np.count_nonzero(owner[:, 0] < 3))
+    assert between > 50  # characters touched each other (a character as geom 1)
