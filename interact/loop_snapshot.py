@@ -70,9 +70,10 @@ _FIELDS: tuple[tuple[str, str, Any], ...] = (
 # proxy_state of a device: no proxy (a force device), released, coupled
 NO_PROXY, RELEASED, COUPLED = 0, 1, 2
 # header: seq, tick, n, d, paused, overruns, status_len, running, pushes, replays, replaying,
-# wanted (the readers' requests); then f8: sim_time, rate, p99, push_t, the rate asked for
-_HEAD_I, _HEAD_F = 12, 5
-_WANTED = 11
+# wanted (the readers' requests), commands (sent by the parent); then f8: sim_time, rate,
+# p99, push_t, the rate asked for
+_HEAD_I, _HEAD_F = 13, 5
+_WANTED, _COMMANDS = 11, 12
 
 
 @dataclass
@@ -146,8 +147,8 @@ class SnapshotBuffer:
         self._hf = np.ndarray((_HEAD_F,), np.float64, buf, 8 * _HEAD_I)
         self._a = {k: np.ndarray(shape, dt, buf, off) for k, (off, dt, shape) in layout.items()}
         self._status = np.ndarray((_STATUS_BYTES,), np.uint8, buf, size - _STATUS_BYTES)
-        # the readers' request counter, as the loop reads it every tick (a Python int)
-        self._wanted = buf[8 * _WANTED:8 * _WANTED + 8].cast("q")
+        # the header as the loop reads its counters every tick (Python ints, not numpy's)
+        self._counters = buf[:8 * _HEAD_I].cast("q")
         self._served = 0  # the request count the last snapshot answered
         if create:
             self._hi[:] = 0
@@ -161,7 +162,16 @@ class SnapshotBuffer:
     # -- writer -------------------------------------------------------------------------
     def wanted(self) -> bool:
         """Whether a reader asked for a snapshot since the last one was written."""
-        return self._wanted[0] != self._served
+        return self._counters[_WANTED] != self._served
+
+    def commands_sent(self) -> int:
+        """How many commands the parent has put on the session's queue so far
+        (:meth:`command_sent`): the loop looks at the queue only when it is behind that."""
+        return self._counters[_COMMANDS]
+
+    def command_sent(self) -> None:
+        """Count one command put on the session's queue (the parent, after the put)."""
+        self._hi[_COMMANDS] += 1
 
     def publish(self, *, tick: int, sim_time: float, state: Any, force: np.ndarray,
                 point: np.ndarray, connected: np.ndarray, device_rate_hz: np.ndarray,
@@ -177,7 +187,7 @@ class SnapshotBuffer:
         so do the ``contacts`` (``World.contacts()``) when not given.
         ``push``: (pushes, replays, replaying, push_t) of the last push."""
         hi, a = self._hi, self._a
-        self._served = self._wanted[0]  # a request from now on asks for the next one
+        self._served = self._counters[_WANTED]  # a request from now on asks for the next one
         hi[0] += 1  # odd: writing
         hi[1], hi[4], hi[5], hi[7] = tick, int(paused), overruns, int(running)
         hi[8], hi[9], hi[10] = push[0], push[1], int(push[2])
@@ -255,7 +265,7 @@ class SnapshotBuffer:
         return None
 
     def close(self) -> None:
-        self._wanted.release()
+        self._counters.release()
         self._a.clear()
         self._hi = self._hf = self._status = None  # type: ignore[assignment]
         self.shm.close()

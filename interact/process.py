@@ -104,6 +104,7 @@ class SessionProcess:
         """``stop``, ``pause``, ``resume``, ``reset``, ``replay`` (the last push) or
         ``speed X``."""
         self.commands.put(command)
+        self.snap.command_sent()
 
     def feed_queue(self, name: str = "default") -> Any:
         return self.feeds[name]

@@ -137,7 +137,9 @@ class Session:
         """``on_sample`` sees the state at the trajectory rate (and at the start);
         ``on_status`` the loop status once a second; ``on_tick`` the session each tick;
         ``on_advice`` one line after the first second of a paced session whose ticks cost
-        more than its rate holds (interact.rate)."""
+        more than its rate holds (interact.rate). ``snapshot``: the shared-memory
+        :class:`~interact.loop_snapshot.SnapshotBuffer` the loop writes when a reader asks;
+        ``commands``: the parent's command queue, each put counted on ``snapshot``."""
         if opts.clock not in ("wall", "sim"):
             raise ValueError("clock must be 'wall' or 'sim'")
         if opts.clock == "wall" and opts.speed != 1.0:
@@ -171,6 +173,9 @@ class Session:
         self._pacer: Pacer | None = None
         self._last_status: dict[str, Any] | None = None
         self._status_shown: dict[str, Any] | None = None
+        if commands is not None and snapshot is None:
+            raise ValueError("commands come with a snapshot, which counts them")
+        self._commands_taken = 0  # commands taken from ``commands``
         self._contacts_due = 0  # the tick from which a snapshot carries the contacts again
         paced = opts.clock == "wall" or opts.speed is not None
         self.realtime = Realtime(fifo=opts.clock == "wall" and opts.loop.realtime) \
@@ -476,8 +481,10 @@ class Session:
                 self.haptics.feed(slot.handle, batch, slot.on and slot.down_since is None)
 
     def _run_commands(self, tick: int, t_loop_ns: int) -> None:
-        """The parent's commands (every 10 ticks) and the replayed ones due at this tick."""
-        if self.commands is not None and tick % 10 == 0:
+        """The parent's commands (when the snapshot's count says it sent some) and the
+        replayed ones due at this tick."""
+        if self.commands is not None and \
+                self.snapshot.commands_sent() != self._commands_taken:
             self._drain_commands(t_loop_ns)
         while self._commands_at and self._commands_at[0][0] <= tick:
             self._command(self._commands_at.pop(0)[1], t_loop_ns)
@@ -600,7 +607,9 @@ class Session:
             t_ns * 1e-9, self.tick, kind, device, message, **extra))
 
     def _drain_commands(self, t_loop_ns: int) -> None:
-        while True:
+        """Take the commands the parent counted as sent; one still in the queue's pipe
+        (its feeder thread is behind) is taken on a later tick."""
+        while self._commands_taken != self.snapshot.commands_sent():
             try:
                 cmd = self.commands.get_nowait()
             except queue_mod.Empty:
@@ -608,6 +617,7 @@ class Session:
             except (EOFError, OSError):
                 self.stop("command queue closed")
                 return
+            self._commands_taken += 1
             self._command(str(cmd), t_loop_ns)
 
     def _command(self, cmd: str, t_loop_ns: int) -> None:

@@ -165,3 +165,44 @@ def test_a_fresh_read_waits_for_the_snapshot_it_asked_for():
     finally:
         reader.close()
         buf.close()
+
+
+def test_a_command_is_taken_the_tick_after_it_is_counted_and_the_queue_is_left_alone_until(
+        cfg):
+    """The loop reads the parent's command count in the snapshot's header every tick and
+    goes to the queue only when it is behind it: no queue call in a tick without a command,
+    a counted command acts in the next tick, one not yet through the queue on a later one."""
+    import queue
+
+    class Counted(queue.Queue):
+        calls = 0
+
+        def get_nowait(self):
+            Counted.calls += 1
+            return super().get_nowait()
+
+    buf = SnapshotBuffer(1, 0)
+    parent = SnapshotBuffer(1, 0, name=buf.name, create=False)
+    commands = Counted()
+    seen: dict[int, tuple[bool, int]] = {}
+
+    def hook(session) -> None:
+        seen[session.tick] = (session.paused, Counted.calls)
+        if session.tick == 100:
+            commands.put("pause")
+            parent.command_sent()
+        if session.tick == 200:  # counted before it is in the queue: taken once it is
+            parent.command_sent()
+        if session.tick == 203:
+            commands.put("resume")
+
+    try:
+        opts = SessionOptions(sim=cfg, clock="sim", speed=None, max_ticks=300)
+        Session(opts, snapshot=buf, commands=commands, on_tick=hook).run()
+    finally:
+        parent.close()
+        buf.close()
+    assert seen[100] == (False, 0) and seen[101] == (True, 1)  # no queue call before it
+    assert seen[200] == (True, 1)
+    assert [seen[t][1] for t in (201, 202, 203)] == [2, 3, 4]  # counted, not there yet
+    assert seen[204] == (False, 5) and seen[300] == (False, 5)
