@@ -280,6 +280,8 @@ class _Held:
     until_ns: float  # when its hold runs out (inf: never)
     frozen: tuple[list, list] | None = None  # an impact's heading frame, frozen at its start
     key: tuple = ()  # samples with equal keys act alike: their impulses add before the frame
+    piece: bytes | None = None  # its packed piece for a whole step, once it has one that
+    # stays (no world point to attach, no heading to follow): Router.apply's steady ticks
 
     def __post_init__(self) -> None:
         where = ("w", id(self)) if self.pending is not None else tuple(self.point)
@@ -473,6 +475,19 @@ class Router:
             self.counters[i].expired += 1
             self.held[i] = None
 
+    def _advance_whole(self, i: int, h: _Held) -> bool:
+        """:meth:`_advance` when ``h`` acts over the whole of this step (False, nothing
+        done, when it does not): its piece is then the one it had in a whole step before."""
+        tau = self._tau[i]
+        end = max(self._step_end[i], tau) + self.dt_ns
+        if h.acting_ns(tau, end) != self.dt_ns:
+            return False
+        self._tau[i] = self._step_end[i] = end
+        if end >= h.until_ns:
+            self.counters[i].expired += 1
+            self.held[i] = None
+        return True
+
     def _impact_geometry(self, ex: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         key = (float(ex["h"]), float(ex["pos_deg"]), float(ex["dir_deg"]))
         if key not in self._geometry:
@@ -494,7 +509,11 @@ class Router:
         dt_ns = self.dt_ns
         k = 0
         for i, acc in enumerate(self._acc):
-            if self.held[i] is not None:
+            h = self.held[i]
+            if h is not None:
+                if not acc and h.piece is not None and self._advance_whole(i, h):
+                    k = self._put(k, h.piece)  # held through the step, as in the last one
+                    continue
                 self._advance(i)
             if not acc:
                 continue
@@ -509,6 +528,9 @@ class Router:
                             tq = _axpy(tq, h.torque, w)
                 if any(f) or (torque and any(tq)):  # h: the group's geometry
                     k = self._pack(k, i, h, f, tq, state)
+                    if len(parts) == 1 and ns == dt_ns and (h.frame != HEADING or h.frozen):
+                        h.piece = bytes(self._piece_bytes[(k - 1) * _PIECE.size:
+                                                          k * _PIECE.size])
             acc.clear()
         if k:
             out = np.empty(self._size)
@@ -554,6 +576,13 @@ class Router:
             self._grow(2 * k)
         _PIECE.pack_into(self._piece_bytes, k * _PIECE.size, i, ci, h.frame, *f, *tq,
                          *h.point, *exc, *ezc, 0.0)
+        return k + 1
+
+    def _put(self, k: int, piece: bytes) -> int:
+        """A packed piece as row ``k`` (:meth:`_pack`'s, kept); the number of rows now."""
+        if k == len(self._pieces):
+            self._grow(2 * k)
+        self._piece_bytes[k * _PIECE.size:(k + 1) * _PIECE.size] = piece
         return k + 1
 
     @staticmethod

@@ -315,3 +315,51 @@ def test_samples_before_the_loop_started_integrate_alike_on_either_clock(cfg):
         out.append(np.array(forces))
     assert np.array_equal(out[0], out[1])
     assert out[0][0, 0, 2] < -100 * 25  # the backlog's impulse went into the first step
+
+
+@pytest.mark.parametrize("route, extras", [
+    (Route(h=1.0, pos_deg=30.0, frame="body", torque=True), {}),
+    (Route(frame="world", hold_s=0.02), {}),
+    (Route(frame="heading"), {}),
+    (Route(), {"point_world": [0.1, 1.2, 0.05], "frame": "body"}),
+    (Route(), {"impact": 3, "h": 1.0, "pos_deg": 0.0, "dir_deg": 45.0, "magnitude": 80.0}),
+], ids=["body+torque", "world, short hold", "heading", "world point", "mock impact"])
+def test_a_sample_held_through_whole_steps_gives_the_bits_of_the_full_integration(
+        cfg, route, extras):
+    """Between samples (10 ms apart, as a slow sensor or the bench's probes) a held sample
+    acts over whole steps: the router reuses its packed piece. Fed the same samples at the
+    same ticks, a router made to integrate every tick afresh hands the world the same bits,
+    tick by tick, under a loop that runs late, drops and catches up."""
+    rng = np.random.default_rng(11)
+    routers = [Router(cfg.character, 1, [route], ["world"], DT) for _ in range(2)]
+    worlds = [_WorldInputs(1) for _ in range(2)]
+    t_s = np.arange(60) * 10 * MS + rng.integers(0, 2 * MS, 60)
+    forces = rng.normal(scale=40.0, size=(60, 3))
+    wall, k, reused = 0, 0, 0
+    for tick in range(900):
+        wall += int(rng.choice([MS] * 8 + [3 * MS, 0]))
+        batch = []
+        while k < len(t_s) and t_s[k] <= wall:
+            batch.append(k)
+            k += 1
+        heading = 40.0 + 0.05 * tick  # the character turns: a heading frame follows it
+        st = _state(heading_deg=heading, r=(0.001 * tick, 0.8, 0.0))
+        out = []
+        for j, (router, w) in enumerate(zip(routers, worlds, strict=True)):
+            router.consume(0, [_sample(forces[i], t=int(t_s[i]), **extras) for i in batch])
+            held = router.held[0]
+            if j == 0:
+                reused += held is not None and held.piece is not None and not batch
+            elif held is not None:
+                held.piece = None  # integrate afresh
+            out.append(router.apply(w, st))
+        a, b = out
+        assert (a is None) == (b is None), tick
+        if a is not None:
+            assert a.buf.tobytes() == b.buf.tobytes(), tick
+        for name in ("force", "point", "torque"):
+            assert getattr(worlds[0], name).tobytes() == getattr(worlds[1], name).tobytes()
+    if route.frame == "heading" and "impact" not in extras:
+        assert reused == 0  # the heading it follows changes: integrated every tick
+    else:
+        assert reused > 300
