@@ -366,24 +366,25 @@ class Session:
         self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
         collector = Collector() if pacer is not None else None  # a paced loop's own GC
         idle = collector.collect if collector is not None else None
-        wall0 = time.perf_counter_ns()
-        if live:
-            self.t0_ns = wall0
-        self.router.start(self.t0_ns)
-        if pacer is not None:
-            pacer.start(wall0)
-        if self.recorder is not None:
-            self._t0_unix_fix(wall0)
-        self._event("started", None, f"{opts.source}; scheduling {self.scheduling}",
-                    t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
-        next_status = wall0 + 1_000_000_000
-        end_wall = None if (opts.duration is None or not live) else \
-            wall0 + round(opts.duration * 1e9)
         error = None
         snapshot, snap_every, next_snapshot = self.snapshot, opts.loop.snapshot_every, 0
-        self.stats.update_rate(wall0)
+        wall0 = time.perf_counter_ns()
         try:  # a failure from here on still ends the session: GC back on, recording closed
             with collector or contextlib.nullcontext():
+                wall0 = time.perf_counter_ns()  # after the collection the collector begins with
+                if live:
+                    self.t0_ns = wall0
+                self.router.start(self.t0_ns)
+                if pacer is not None:
+                    pacer.start(wall0)
+                if self.recorder is not None:
+                    self._t0_unix_fix(wall0)
+                self._event("started", None, f"{opts.source}; scheduling {self.scheduling}",
+                            t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
+                next_status = wall0 + 1_000_000_000
+                end_wall = None if (opts.duration is None or not live) else \
+                    wall0 + round(opts.duration * 1e9)
+                self.stats.update_rate(wall0)
                 self._sample_state()
                 while not self._stop.is_set():
                     if max_ticks is not None and self.tick >= max_ticks:

@@ -135,6 +135,31 @@ def test_rate_auto_is_recorded_and_replayed_at(tmp_path, cli):
     assert f"of {rate['rate_hz']:.0f} Hz" in r.stderr  # the status line: achieved of asked
 
 
+def test_the_loops_first_full_collection_is_done_before_its_clock_starts(tmp_path, cfg):
+    """The paced loop collects and freezes everything once as it begins (tens of ms in a
+    big process): before tick 0's due time is set, or the first ticks start that late and
+    are dropped."""
+    import gc
+
+    ends: list[int] = []
+
+    def on_collect(phase: str, info: dict) -> None:
+        if phase == "stop" and info["generation"] == 2:
+            ends.append(time.perf_counter_ns())
+
+    rec = tmp_path / "t.mcap"
+    gc.callbacks.append(on_collect)
+    try:
+        before = time.perf_counter_ns()
+        Session(SessionOptions(sim=cfg, clock="wall", duration=0.05, record=str(rec))).run()
+    finally:
+        gc.callbacks.remove(on_collect)
+    started = next(e for e in read_recording(rec).topic("/session/events")
+                   if e["kind"] == "started")
+    full = [t for t in ends if t > before]
+    assert full and full[0] < int(started["t0_perf_ns"])
+
+
 def test_the_paced_loop_collects_garbage_in_its_slack_never_inside_a_tick(cfg):
     """Python's collector used to run wherever an allocation tripped it, inside a tick (up
     to 18 ms). In a paced session it is off; the loop runs the collections that fall due
