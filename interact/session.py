@@ -354,74 +354,18 @@ class Session:
             signal.signal(sig, h)
 
     def _loop(self, paced: bool) -> SessionResult:
-        opts = self.opts
-        live = opts.clock == "wall"
-        max_ticks = opts.max_ticks
-        if opts.duration is not None and not live:
-            max_ticks = round(opts.duration / self.dt)
-        pacer = Pacer(self.stats.period_ns, spin_us=opts.loop.spin_us,
-                      max_catchup=opts.loop.max_catchup) if paced else None
+        """Start the clock, run the ticks, end the session (also when a tick failed)."""
+        pacer = Pacer(self.stats.period_ns, spin_us=self.opts.loop.spin_us,
+                      max_catchup=self.opts.loop.max_catchup) if paced else None
         self._pacer = pacer
-        state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
-        self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
         collector = Collector() if pacer is not None else None  # a paced loop's own GC
-        idle = collector.collect if collector is not None else None
         error = None
-        snapshot, snap_every, next_snapshot = self.snapshot, opts.loop.snapshot_every, 0
         wall0 = time.perf_counter_ns()
         try:  # a failure from here on still ends the session: GC back on, recording closed
             with collector or contextlib.nullcontext():
-                wall0 = time.perf_counter_ns()  # after the collection the collector begins with
-                if live:
-                    self.t0_ns = wall0
-                self.router.start(self.t0_ns)
-                if pacer is not None:
-                    pacer.start(wall0)
-                if self.recorder is not None:
-                    self._t0_unix_fix(wall0)
-                self._event("started", None, f"{opts.source}; scheduling {self.scheduling}",
-                            t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
-                next_status = wall0 + 1_000_000_000
-                end_wall = None if (opts.duration is None or not live) else \
-                    wall0 + round(opts.duration * 1e9)
-                self.stats.update_rate(wall0)
+                wall0 = self._start_clock(pacer)  # after the collector's first collection
                 self._sample_state()
-                while not self._stop.is_set():
-                    if max_ticks is not None and self.tick >= max_ticks:
-                        self.stop_reason = self.stop_reason or "end"
-                        break
-                    if pacer is not None:
-                        tt = pacer.wait(idle)
-                        self.stats.record(tt)
-                        now = tt.start_ns
-                        if tt.dropped:
-                            self._event("overrun", None, f"{tt.dropped} ticks dropped, "
-                                        f"{tt.lateness_ns / 1e3:.0f} us late")
-                    else:
-                        now = time.perf_counter_ns()
-                    if end_wall is not None and now >= end_wall:
-                        self.stop_reason = "duration"
-                        break
-                    t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
-                    self._tick(t_loop_ns, state_every)
-                    self.tick += 1
-                    if snapshot is not None and self.tick >= next_snapshot and \
-                            snapshot.wanted():  # a reader asked: it waits for this one
-                        next_snapshot = self.tick + snap_every
-                        self._publish()
-                    if self.recorder is not None:
-                        self.recorder.maybe_flush()
-                        if self.recorder.error:
-                            error = self.recorder.error
-                            self.stop_reason = "recording failed"
-                            break
-                    if now >= next_status:
-                        next_status = now + 1_000_000_000
-                        self._status(now, t_loop_ns)
-                    if self.on_tick is not None:
-                        self.on_tick(self)
-                    self.stats.record_work(time.perf_counter_ns() - now,
-                                           self.world.mj_step_ns if not self.paused else 0)
+                error = self._run_ticks(pacer, collector, wall0)
         except UserError as exc:  # the world went unstable, an output (--out) failed
             error = str(exc)
             self.stop_reason = "error"
@@ -430,6 +374,75 @@ class Session:
             wall_s = (time.perf_counter_ns() - wall0) / 1e9
             result = self._finish(wall_s, error)
         return result
+
+    def _start_clock(self, pacer: Pacer | None) -> int:
+        """Tick 0 begins now (its ``perf_counter_ns``, returned): the router's, the pacer's
+        and the recording's clocks start here, and the recording says so."""
+        wall0 = time.perf_counter_ns()
+        live = self.opts.clock == "wall"
+        if live:
+            self.t0_ns = wall0
+        self.router.start(self.t0_ns)
+        if pacer is not None:
+            pacer.start(wall0)
+        if self.recorder is not None:
+            self._t0_unix_fix(wall0)
+        self._event("started", None, f"{self.opts.source}; scheduling {self.scheduling}",
+                    t0_perf_ns=wall0 if live else 0, scheduling=self.scheduling)
+        self.stats.update_rate(wall0)
+        return wall0
+
+    def _run_ticks(self, pacer: Pacer | None, collector: Collector | None,
+                   wall0: int) -> str | None:
+        """Tick until the end, a stop or a failed recording (its error, returned)."""
+        opts = self.opts
+        live = opts.clock == "wall"
+        max_ticks = opts.max_ticks
+        if opts.duration is not None and not live:
+            max_ticks = round(opts.duration / self.dt)
+        end_wall = None if (opts.duration is None or not live) else \
+            wall0 + round(opts.duration * 1e9)
+        state_every = max(1, round(1.0 / (opts.rec.state_rate_hz * self.dt)))
+        self._scene_every = max(1, round(1.0 / (opts.rec.scene_rate_hz * self.dt)))
+        idle = collector.collect if collector is not None else None
+        snapshot, snap_every, next_snapshot = self.snapshot, opts.loop.snapshot_every, 0
+        next_status = wall0 + 1_000_000_000
+        while not self._stop.is_set():
+            if max_ticks is not None and self.tick >= max_ticks:
+                self.stop_reason = self.stop_reason or "end"
+                break
+            if pacer is not None:
+                tt = pacer.wait(idle)
+                self.stats.record(tt)
+                now = tt.start_ns
+                if tt.dropped:
+                    self._event("overrun", None, f"{tt.dropped} ticks dropped, "
+                                f"{tt.lateness_ns / 1e3:.0f} us late")
+            else:
+                now = time.perf_counter_ns()
+            if end_wall is not None and now >= end_wall:
+                self.stop_reason = "duration"
+                break
+            t_loop_ns = (now - wall0) if live else self.tick * self.dt_ns
+            self._tick(t_loop_ns, state_every)
+            self.tick += 1
+            if snapshot is not None and self.tick >= next_snapshot and \
+                    snapshot.wanted():  # a reader asked: it waits for this one
+                next_snapshot = self.tick + snap_every
+                self._publish()
+            if self.recorder is not None:
+                self.recorder.maybe_flush()
+                if self.recorder.error:
+                    self.stop_reason = "recording failed"
+                    return self.recorder.error
+            if now >= next_status:
+                next_status = now + 1_000_000_000
+                self._status(now, t_loop_ns)
+            if self.on_tick is not None:
+                self.on_tick(self)
+            self.stats.record_work(time.perf_counter_ns() - now,
+                                   self.world.mj_step_ns if not self.paused else 0)
+        return None
 
     def _t0_unix_fix(self, wall0: int) -> None:
         """Tie the recording's Unix times to the first tick."""
