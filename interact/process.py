@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import queue as queue_mod
 import signal
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -69,6 +70,7 @@ class SessionProcess:
         self.commands = ctx.Queue()
         self.results = ctx.Queue()
         self.feeds = {name: ctx.Queue() for name in feeds}
+        self._send_lock = threading.Lock()  # one count per command, from any thread
         self.proc = ctx.Process(target=_child_main, name="interact session", daemon=True,
                                 args=(opts, self.snap.name, len(opts.devices), self.commands,
                                       self.results, self.feeds))
@@ -103,8 +105,9 @@ class SessionProcess:
     def send(self, command: str) -> None:
         """``stop``, ``pause``, ``resume``, ``reset``, ``replay`` (the last push) or
         ``speed X``."""
-        self.commands.put(command)
-        self.snap.command_sent()
+        with self._send_lock:
+            self.commands.put(command)
+            self.snap.command_sent()
 
     def feed_queue(self, name: str = "default") -> Any:
         return self.feeds[name]
