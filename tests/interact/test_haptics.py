@@ -46,6 +46,10 @@ def test_falcon_pushes_the_character_and_feels_it():
         while not (dev.poll() and dev.homed == 7) and time.monotonic() < deadline:
             time.sleep(0.01)
         link = HapticLink.build(load_sim_config(), 1, [dev], [CouplingConfig()])
+        # the ticks before its first good sample are no release (in a long test process it
+        # came up to 35 ticks after the start)
+        run(link, until=lambda: bool(link.coupling.active[0]))
+        released = link.released.copy()
         r0 = link.world.state().r[0].copy()
         gap, contact = [], []
 
@@ -65,7 +69,7 @@ def test_falcon_pushes_the_character_and_feels_it():
     felt = forces[pushing, 2]
     assert (felt > 0).mean() > 0.8 and np.median(felt) > 0.5
     assert max(gap) > 0.002  # the motors really pushed the emulated grip back off the hand
-    assert link.released.max() < 5  # the device stayed valid and coupled throughout
+    assert (link.released - released).max() < 5  # it stayed valid and coupled throughout
 
 
 def test_nan_samples_release_the_proxy_and_never_reach_mujoco():
