@@ -457,36 +457,28 @@ class Router:
 
     def _integrate(self, i: int, h: _Held, a: int, b: int) -> None:
         """Add what ``h`` gives over [a, b) (signed) to route ``i``'s impulse of this tick."""
-        ns = h.acting_ns(a, b)
+        self._add(i, h, h.acting_ns(a, b))
+
+    def _add(self, i: int, h: _Held, ns: int) -> None:
+        """Add ``h`` acting ``ns`` to route ``i``'s impulse of this tick."""
         if ns == 0:
             return
         parts = self._acc[i].setdefault(h.key, {})
         parts[h] = parts.get(h, 0) + ns  # integer ns: a sample held a whole step weighs 1.0
 
-    def _advance(self, i: int) -> None:
-        """Integrate the held sample to the end of this step; let go of an expired one."""
+    def _advance(self, i: int) -> int:
+        """Carry route ``i``'s held sample to the end of this step, letting go of an expired
+        one: how long it acted in the step (ns; 0 when none is held)."""
         h = self.held[i]
         if h is None:
-            return
+            return 0
         end = max(self._step_end[i], self._tau[i]) + self.dt_ns
-        self._integrate(i, h, self._tau[i], end)
+        ns = h.acting_ns(self._tau[i], end)
         self._tau[i] = self._step_end[i] = end
         if end >= h.until_ns:
             self.counters[i].expired += 1
             self.held[i] = None
-
-    def _advance_whole(self, i: int, h: _Held) -> bool:
-        """:meth:`_advance` when ``h`` acts over the whole of this step (False, nothing
-        done, when it does not): its piece is then the one it had in a whole step before."""
-        tau = self._tau[i]
-        end = max(self._step_end[i], tau) + self.dt_ns
-        if h.acting_ns(tau, end) != self.dt_ns:
-            return False
-        self._tau[i] = self._step_end[i] = end
-        if end >= h.until_ns:
-            self.counters[i].expired += 1
-            self.held[i] = None
-        return True
+        return ns
 
     def _impact_geometry(self, ex: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         key = (float(ex["h"]), float(ex["pos_deg"]), float(ex["dir_deg"]))
@@ -510,11 +502,12 @@ class Router:
         k = 0
         for i, acc in enumerate(self._acc):
             h = self.held[i]
+            ns = self._advance(i)
             if h is not None:
-                if not acc and h.piece is not None and self._advance_whole(i, h):
-                    k = self._put(k, h.piece)  # held through the step, as in the last one
+                if ns == dt_ns and not acc and h.piece is not None:
+                    k = self._put(k, h.piece)  # held through the step, as in a whole one before
                     continue
-                self._advance(i)
+                self._add(i, h, ns)
             if not acc:
                 continue
             torque = self.use_torque[i]
@@ -572,18 +565,21 @@ class Router:
                 exc, ezc = h.frozen
             else:
                 exc, ezc = self._heading(state, ci)
-        if k == len(self._pieces):
-            self._grow(2 * k)
-        _PIECE.pack_into(self._piece_bytes, k * _PIECE.size, i, ci, h.frame, *f, *tq,
+        _PIECE.pack_into(self._piece_bytes, self._room(k), i, ci, h.frame, *f, *tq,
                          *h.point, *exc, *ezc, 0.0)
         return k + 1
 
     def _put(self, k: int, piece: bytes) -> int:
         """A packed piece as row ``k`` (:meth:`_pack`'s, kept); the number of rows now."""
+        at = self._room(k)
+        self._piece_bytes[at:at + _PIECE.size] = piece
+        return k + 1
+
+    def _room(self, k: int) -> int:
+        """Where row ``k`` of the tick's pieces starts (bytes), the buffer grown to hold it."""
         if k == len(self._pieces):
             self._grow(2 * k)
-        self._piece_bytes[k * _PIECE.size:(k + 1) * _PIECE.size] = piece
-        return k + 1
+        return k * _PIECE.size
 
     @staticmethod
     def _heading(state: CharacterState | Kinematics, ci: int) -> tuple[list, list]:
